@@ -33,7 +33,7 @@ from mechloss_casadi.model import EngineLossModel, ModelOptions  # noqa: E402
 from mechloss_casadi.parameters import edited_spec, select  # noqa: E402
 from mechloss_casadi.points import reference_map  # noqa: E402
 from mechloss_casadi.sweeps import sweep  # noqa: E402
-from mechloss_casadi.sweeps.execute import Task, evaluate_chunk  # noqa: E402
+from mechloss_casadi.sweeps.execute import WORKER_CONFIG, Task, evaluate_chunk  # noqa: E402
 
 KEYS = ("piston.top.tangential_force_N", "bearings.rod_clearance_ratio_1")
 
@@ -64,6 +64,7 @@ design = "latin_hypercube"
 variants = {variants}
 seed = 1
 samples = {samples}
+chunk_seconds = {chunk_seconds}
 outputs = ["N_total", "fmep_total", "rod_film_min"]
 [points]
 grid = "table3"
@@ -82,18 +83,21 @@ def main(argv=None) -> int:
     parser.add_argument("--samples", type=int, default=180)
     parser.add_argument("--workers", type=int, default=2)
     args = parser.parse_args(argv)
+    import dask
     from distributed import Client, LocalCluster
 
     quiet = lambda m: None  # noqa: E731
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
 
-        def sweep_file(name: str, variants: int) -> Path:
+        def sweep_file(name: str, variants: int, chunk_seconds: float) -> Path:
             path = tmp / f"{name}.toml"
-            path.write_text(SWEEP.format(variants=variants, samples=args.samples), encoding="utf-8")
+            path.write_text(SWEEP.format(variants=variants, samples=args.samples, chunk_seconds=chunk_seconds),
+                            encoding="utf-8")
             return path
 
-        big, small = sweep_file("big", args.variants), sweep_file("warm", 4)
+        # the warm-up: one variant per chunk, so that every worker gets chunks and builds its model
+        big, small = sweep_file("big", args.variants, 1.0), sweep_file("warm", 4 * args.workers, 0.001)
         times = {}
         start = time.perf_counter()
         single = sweep(big, tmp / "cold", workers=0, progress=quiet).results          # builds the model once
@@ -102,8 +106,9 @@ def main(argv=None) -> int:
         sweep(big, tmp / "warm0", workers=0, progress=quiet)
         times["in-process, model built"] = time.perf_counter() - start
         start = time.perf_counter()
-        with LocalCluster(n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                          silence_logs=40) as cluster, Client(cluster):
+        with dask.config.set(WORKER_CONFIG), LocalCluster(
+                n_workers=args.workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                silence_logs=40) as cluster, Client(cluster):
             sweep(small, tmp / "warmup", scheduler=cluster.scheduler_address, progress=quiet)  # workers build
             times[f"cluster start + worker builds ({args.workers} workers)"] = time.perf_counter() - start
             start = time.perf_counter()

@@ -277,6 +277,23 @@ def test_local_cluster_gives_the_same_table(small_sweep, tmp_path):
 
 
 @pytest.mark.slow
+def test_local_cluster_workers_run_without_the_stack_profiler():
+    """The local cluster's workers get `WORKER_CONFIG` (no 10 ms stack sampling: +28 % CPU per chunk)."""
+    import dask
+
+    from mechloss_casadi.sweeps.execute import WORKER_CONFIG, _client
+
+    client, cluster = _client(None, 2, lambda m: None)
+    try:
+        seen = client.run(lambda: {k: dask.config.get(k) for k in WORKER_CONFIG})
+    finally:
+        client.close()
+        cluster.close()
+    assert len(seen) == 2
+    assert all(values == WORKER_CONFIG for values in seen.values())
+
+
+@pytest.mark.slow
 def test_external_scheduler_with_a_killed_worker_gives_the_same_table(small_sweep, tmp_path):
     """A scheduler and two workers started by hand (`dask scheduler`, `dask worker`); one worker is killed as
     soon as the first chunk arrives: Dask recomputes its chunks on the other, the table is the same."""
