@@ -20,7 +20,17 @@ with J = ∂r/∂θ at the optimum, s² = Σ r_i²/(m − p) and W = diag(1/σ_i
 
     Cov(θ) = s²·(JᵀJ)⁻¹ = s²·(Aᵀ W A)⁻¹,   CI95 = θ ± t_{0.975, m−p}·√diag Cov,
 
-A = ∂ŷ/∂θ. s² absorbs a wrong overall level of σ (s² ≈ 1 when the σ_i are right and the model fits).
+A = ∂ŷ/∂θ. s² absorbs a wrong overall level of σ (s² ≈ 1 when the σ_i are right and the model fits). With as
+many observations as constants (m = p, e.g. one point for one factor) there is no residual to estimate s²
+from: when the σ_i are stated uncertainties (``weighting="uncertainty"``) s² = 1 and the normal quantile
+1.96 replace s² and t (the interval rests on the stated σ_i alone); with ``weighting="relative"`` σ_i = |y_i|
+is no uncertainty and the interval is refused (NaN, with the reason in the warnings).
+
+Fewer points than constants (`calibrate`'s ``fit``): the Eq 65 fit of the four constants needs five
+distinct points (four plus one degree of freedom). With fewer, ``fit="auto"`` fits what one point can
+carry: one overall friction factor s on k1_pis, k2_pis, k_bear, k_valv (their ratios held at the engine's
+values, ŷ = s·(k_pis N_pis + k_bear N_bear + k_valv N_valv)_engine + N_aux), or ``fit="k_pis"`` k1_pis
+alone; the result names every constant it held and its value.
 The Gauss-Newton Hessian (default) is ``hess_lag = λ_f·triu(JᵀJ)/m`` (docs/design.md §5).
 """
 
@@ -38,7 +48,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from .bench import BenchData, validate_for_calibration
+from .bench import BenchData, distinct_points, validate_for_calibration
 from .components.coolant_pump import CoolantPump
 from .components.fuel_pump import FuelPump, fuel_volume_flow_volume_control
 from .components.oil_pump import OilPump, gallery_pressure_drop, oil_flow
@@ -52,6 +62,12 @@ HESSIANS: tuple[str, ...] = ("gauss-newton", "exact", "limited-memory")
 WEIGHTINGS: tuple[str, ...] = ("uncertainty", "relative")
 #: the constants of [T18 Eq. 65] that the map calibration fits (k_cool, k_oil, k_f stay fixed)
 FREE: tuple[str, ...] = ("k1_pis", "k2_pis", "k_bear", "k_valv")
+#: what `calibrate` fits: "all" = `FREE` (needs len(FREE) + 1 distinct points; fewer is an error), "overall" =
+#: one factor on all of `FREE` (ratios held), "k_pis" = k1_pis alone (the rest held), "auto" = "all" when the
+#: points allow it, else "overall"
+FITS: tuple[str, ...] = ("auto", "all", "overall", "k_pis")
+#: name of the one overall friction factor of the "overall" fit
+OVERALL = "friction_scale"
 #: measured point channels that are also model inputs (their uncertainty enters through ∂ŷ/∂u)
 MODEL_INPUT_CHANNELS: tuple[str, ...] = ("speed", "fuel", "T_oil", "T_coolant", "p_rail")
 
@@ -106,6 +122,7 @@ DEFAULT_BOUNDS: dict[str, tuple[float, float]] = {
     "k2_pis": (float(to_si(-5e-3, "per_rpm")), float(to_si(5e-3, "per_rpm"))),
     "k_bear": (1e-3, 20.0),
     "k_valv": (1e-3, 20.0),
+    OVERALL: (1e-3, 20.0),
 }
 
 
@@ -161,15 +178,23 @@ class FitResult:
 
 @dataclass(frozen=True)
 class CalibrationResult(FitResult):
-    """Eq 65 fit; ``base`` holds the factors kept fixed (k_cool, k_oil, k_f)."""
+    """Eq 65 fit; ``base`` holds the factors kept fixed, ``held`` each constant not fitted with its value [SI],
+    ``scaled`` the constants a fitted `OVERALL` factor multiplies (their base values)."""
 
     base: CalibrationFactors = field(default_factory=lambda: CalibrationFactors.from_table({}))
+    held: Mapping[str, float] = field(default_factory=dict)
+    scaled: tuple[str, ...] = ()
 
     def to_factors(self, source: str | None = None) -> CalibrationFactors:
-        """The fitted constants as `CalibrationFactors` (fixed ones from ``base``)."""
+        """The fitted constants as `CalibrationFactors` (fixed ones from ``base``; a fitted `OVERALL` factor
+        multiplies the base values of ``scaled``)."""
         text = source or (f"calibrated by mechloss_casadi.calibration ([T18 Eq. 65], {len(self.residuals)} "
                           f"points, R2 = {self.r_squared:.4f}, RMSE = {self.rmse:.4g} W)")
-        return self.base.replace(source=text, **dict(zip(self.names, map(float, self.values), strict=True)))
+        values = dict(zip(self.names, map(float, self.values), strict=True))
+        scale = values.pop(OVERALL, None)
+        if scale is not None:
+            values.update({n: scale * getattr(self.base, n) for n in self.scaled})
+        return self.base.replace(source=text, **values)
 
     def to_toml(self, spec: EngineSpec, source: str | None = None) -> str:
         """``spec`` with the fitted constants as an engine TOML that `load_engine` reads back."""
@@ -189,13 +214,22 @@ class CalibrationResult(FitResult):
     def covariance_table(self) -> pd.DataFrame:
         """The covariance of the fitted constants in TOML units, rows and columns named by their TOML key paths
         (``calibration.k2_pis_per_rpm``): what `mechloss sweep`'s uncertainty kind samples."""
-        keys = [f"calibration.{_toml_key(n)}" for n in self.names]
-        scale = np.array([float(from_si(1.0, "per_rpm")) if n == "k2_pis" else 1.0 for n in self.names])
-        return pd.DataFrame(self.covariance * np.outer(scale, scale), index=keys, columns=keys)
+        names, cov = list(self.names), self.covariance
+        if OVERALL in names:        # k_i = s·k_i,base: Cov(k) = v vᵀ·Var(s), rank one
+            v = np.array([getattr(self.base, n) for n in self.scaled])
+            names, cov = list(self.scaled), np.outer(v, v) * cov[names.index(OVERALL), names.index(OVERALL)]
+        keys = [f"calibration.{_toml_key(n)}" for n in names]
+        scale = np.array([float(from_si(1.0, "per_rpm")) if n == "k2_pis" else 1.0 for n in names])
+        return pd.DataFrame(cov * np.outer(scale, scale), index=keys, columns=keys)
+
+    def held_text(self) -> str:
+        """The constants held in the fit and their values in TOML units (``k_cool = 1, ...``)."""
+        return ", ".join(f"{_toml_key(n)} = {from_si(v, 'per_rpm') if n == 'k2_pis' else v:.4g}"
+                         for n, v in self.held.items())
 
 
 def _toml_key(name: str) -> str:
-    return next(f.metadata["key"] for f in CalibrationFactors.fields() if f.name == name)
+    return next((f.metadata["key"] for f in CalibrationFactors.fields() if f.name == name), name)
 
 
 # ------------------------------------------------------------------------------------------ the generic NLP
@@ -288,10 +322,11 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
 
 
 def _fit(problem: _Problem, options: CalibrationOptions, start, cls=FitResult, strict: bool = False,
-         **extra) -> FitResult:
+         stated_sigma: bool = False, **extra) -> FitResult:
     """Solve, then the linearised statistics of the module docstring. Where the data cannot give them (no degree
     of freedom, or a singular JᵀJ: constants the points do not separate) ``strict`` raises `DataError`; otherwise
-    the intervals are NaN and the caller reports the collinear pair (`IdentifiabilityWarning`)."""
+    the intervals are NaN and the caller reports the collinear pair (`IdentifiabilityWarning`). With no degree
+    of freedom, ``stated_sigma`` (the σ_i are stated uncertainties) takes s² = 1 and the normal quantile."""
     p, m = len(problem.names), len(problem.measured)
     if m < p + strict:
         raise DataError(f"{m} observation(s) for {p} constants {list(problem.names)}: need at least {p + strict}"
@@ -302,7 +337,7 @@ def _fit(problem: _Problem, options: CalibrationOptions, start, cls=FitResult, s
     jtj_x = sol["J_x"].T @ sol["J_x"]
     dof = m - p
     r = sol["r"]
-    s2 = float(r @ r / dof) if dof > 0 else float("nan")
+    s2 = float(r @ r / dof) if dof > 0 else 1.0 if stated_sigma else float("nan")
     cond = float(np.linalg.cond(jtj_x))
     singular = not cond < 1e14
     if strict and singular:
@@ -312,11 +347,11 @@ def _fit(problem: _Problem, options: CalibrationOptions, start, cls=FitResult, s
         raise DataError(f"the data cannot identify {problem.names[i]} and {problem.names[j]} separately "
                         f"(cond(JᵀJ) = {cond:.3g}): the points do not vary them independently (e.g. all at one "
                         f"speed); add points at other speeds and loads or fix one")
-    cov = s2 * np.linalg.inv(j_theta.T @ j_theta) if dof > 0 and not singular else np.full((p, p), np.nan)
+    cov = s2 * np.linalg.inv(j_theta.T @ j_theta) if np.isfinite(s2) and not singular else np.full((p, p), np.nan)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(std, std)
-    half = stats.t.ppf(0.975, dof) * std if dof > 0 else np.full(p, np.nan)
+    half = stats.t.ppf(0.975, dof) * std if dof > 0 else stats.norm.ppf(0.975) * std
     y = problem.measured + problem.offset
     modelled = y + r * problem.sigma
     resid = modelled - y
@@ -324,6 +359,10 @@ def _fit(problem: _Problem, options: CalibrationOptions, start, cls=FitResult, s
     table = pd.DataFrame({"id": list(problem.ids), "measured": y, "modelled": modelled, "residual": resid,
                           "sigma": problem.sigma, "weighted_residual": r, "relative_error": resid / y})
     notes = _separability(problem.names, corr, jtj_x, options) + _at_bounds(problem, theta)
+    if dof == 0:
+        notes.append(f"{m} observation(s) for {p} constant(s): no residual degree of freedom; " + (
+            "the interval rests on the stated 1-sigma uncertainties alone (s² = 1, normal quantile)" if stated_sigma
+            else "no interval (s² cannot be estimated and the weights are no stated uncertainties)"))
     return cls(names=problem.names, values=theta, std_error=std, ci95=np.column_stack([theta - half, theta + half]),
                covariance=cov, correlation=corr, condition_number=cond,
                r_squared=1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else 1.0,
@@ -380,14 +419,18 @@ def _bounds(names: Sequence[str], defaults: Mapping[str, tuple[float, float]],
 # ------------------------------------------------------------------------------------------------ Eq 65
 def fit_factors(raw: np.ndarray, speed: np.ndarray, measured: np.ndarray, sigma: np.ndarray, *,
                 point_ids: Sequence[str] | None = None, base: CalibrationFactors | None = None,
-                options: CalibrationOptions | None = None, start: Mapping[str, float] | None = None
-                ) -> CalibrationResult:
+                options: CalibrationOptions | None = None, start: Mapping[str, float] | None = None,
+                fit: str = "all") -> CalibrationResult:
     """[T18 Eq. 65] fit of k1_pis, k2_pis, k_bear, k_valv on precomputed component powers.
 
     raw (m, len(COMPONENTS)) [W]: component powers at factors 1 in `model.COMPONENTS` order; speed (m,) [rad/s];
     measured (m,) (N_fr + N_a)_exp [W]; sigma (m,) its 1-sigma [W] (ignored for ``weighting="relative"``);
-    base: factors for k_cool, k_oil, k_f (fixed) and the start; start: ``{name: value}`` [SI] overriding it.
+    base: factors for k_cool, k_oil, k_f (fixed) and the start; start: ``{name: value}`` [SI] overriding it;
+    fit: "all" (`FREE`, needs m >= 5), "overall" or "k_pis" (one constant, m >= 1; see the module docstring);
+    the result's ``held`` lists every constant not fitted with its value.
     """
+    if fit not in FITS[1:]:
+        raise SpecError(f"fit = {fit!r}: fit_factors takes one of {list(FITS[1:])}")
     options = options or CalibrationOptions()
     base = base or CalibrationFactors.from_table({})
     raw = np.asarray(raw, float)
@@ -408,14 +451,30 @@ def fit_factors(raw: np.ndarray, speed: np.ndarray, measured: np.ndarray, sigma:
     factors = component_factors(dict(zip(FACTOR_NAMES, base.vector(), strict=True)), speed)
     fixed = sum(raw[:, i] * factors[i] for i in range(len(FRICTION), len(COMPONENTS)))   # pumps, auxiliaries
     design = np.column_stack([raw[:, 0], raw[:, 0] * speed, raw[:, 1], raw[:, 2]])   # ∂ŷ/∂θ
-    lower, upper = _bounds(FREE, DEFAULT_BOUNDS, options)
-    w_min, w_max = float(speed.min()), float(speed.max())
-    nominal = np.array([1.0, 1.0 / w_max, 1.0, 1.0])
-    problem = _Problem(FREE, lambda th: ca.DM(design) @ th, measured - fixed, sigma, nominal, lower, upper, ids,
-                       constraints=lambda th: ca.vertcat(th[0] + th[1] * w_min, th[0] + th[1] * w_max),
-                       key=b"eq65" + design.tobytes(), offset=fixed)
-    x0 = {**{n: getattr(base, n) for n in FREE}, **(start or {})}
-    result = _fit(problem, options, np.array([x0[n] for n in FREE]), CalibrationResult, strict=True, base=base)
+    w_ends = ca.DM([float(speed.min()), float(speed.max())])
+    theta_base = np.array([getattr(base, n) for n in FREE])
+    held = {n: getattr(base, n) for n in FACTOR_NAMES if n not in FREE}
+    known = np.zeros(m)                                   # friction held at the engine's factors [W]
+    if fit == "all":
+        names, columns, nominal = FREE, design, np.array([1.0, 1.0 / float(speed.max()), 1.0, 1.0])
+        k_pis_ends = lambda th: th[0] + th[1] * w_ends    # noqa: E731  (k_pis > 0 over the speeds)
+    elif fit == "overall":                                # ŷ = s·(A θ_base): the ratios of FREE held
+        names, columns, nominal = (OVERALL,), (design @ theta_base)[:, None], np.ones(1)
+        k_pis_ends = None                                 # s > 0 by its bounds keeps k_pis's sign
+    else:                                                 # k1_pis alone, k2_pis, k_bear, k_valv held
+        names, columns, nominal = ("k1_pis",), design[:, :1], np.ones(1)
+        known = design[:, 1:] @ theta_base[1:]
+        held = {**{n: getattr(base, n) for n in FREE[1:]}, **held}
+        k_pis_ends = lambda th: th[0] + base.k2_pis * w_ends    # noqa: E731
+    lower, upper = _bounds(names, DEFAULT_BOUNDS, options)
+    problem = _Problem(names, lambda th: ca.DM(columns) @ th, measured - fixed - known, sigma, nominal, lower,
+                       upper, ids, constraints=k_pis_ends, offset=fixed + known,
+                       key=f"eq65-{fit}".encode() + columns.tobytes() + np.asarray(w_ends).tobytes()
+                       + theta_base.tobytes())
+    x0 = {**{n: getattr(base, n) for n in FREE}, OVERALL: 1.0, **(start or {})}
+    result = _fit(problem, options, np.array([x0[n] for n in names]), CalibrationResult, strict=fit == "all",
+                  stated_sigma=options.weighting == "uncertainty", base=base, held=held,
+                  scaled=FREE if fit == "overall" else ())
     result.residuals.insert(1, "speed", speed)
     return result
 
@@ -476,16 +535,22 @@ def input_sigma(bench: BenchData, model: EngineLossModel, traces: Mapping[str, n
 
 def calibrate(bench: BenchData, model: EngineLossModel, *, options: CalibrationOptions | None = None,
               interring: Mapping[str, np.ndarray] | None = None, start: Mapping[str, float] | None = None,
-              drops: Sequence[Mapping] = ()) -> CalibrationResult:
+              drops: Sequence[Mapping] = (), fit: str = "auto") -> CalibrationResult:
     """[T18 Eq. 65] calibration of k1_pis, k2_pis, k_bear, k_valv on bench data (one Ipopt NLP).
 
     bench: from `bench.load_bench` on the model's grid; model: the engine (its calibration holds the fixed
     k_cool, k_oil, k_f and the start); interring: see `model_traces`; drops: the loader's dropped points
-    (``metadata["dropped"]``), listed in the result's warnings. Raises `DataError` for fewer points than
-    constants or non-positive experimental losses, `SolverError` (Ipopt status) when Ipopt fails.
+    (``metadata["dropped"]``), listed in the result's warnings; fit: one of `FITS` ("auto": all four when
+    the bench has more distinct points than `FREE`, else one overall friction factor, with a
+    `CalibrationWarning` naming the held constants). Raises `DataError` for too few points for ``fit`` or
+    non-positive experimental losses, `SolverError` (Ipopt status) when Ipopt fails.
     """
     options = options or CalibrationOptions()
-    validate_for_calibration(bench, len(FREE))
+    if fit not in FITS:
+        raise SpecError(f"fit = {fit!r}: must be one of {list(FITS)}")
+    if fit == "auto":
+        fit = "all" if distinct_points(bench) > len(FREE) else "overall"
+    validate_for_calibration(bench, len(FREE) if fit == "all" else 1, min_dof=1 if fit == "all" else 0)
     traces = model_traces(bench, model, interring)
     table = model_components(bench, model, traces)
     raw = table[[f"{c}_raw" for c in COMPONENTS]].to_numpy(float)
@@ -493,7 +558,14 @@ def calibrate(bench: BenchData, model: EngineLossModel, *, options: CalibrationO
     if options.propagate_inputs and options.weighting == "uncertainty":
         sigma = np.sqrt(sigma**2 + input_sigma(bench, model, traces) ** 2)
     result = fit_factors(raw, bench.omega, bench.experimental_loss_power(), sigma, point_ids=bench.point_ids,
-                         base=model.spec.calibration, options=options, start=start)
+                         base=model.spec.calibration, options=options, start=start, fit=fit)
+    if fit != "all":
+        fitted = (f"one factor {OVERALL} on {', '.join(FREE)} (their ratios held)" if fit == "overall"
+                  else "k1_pis alone")
+        note = (f"{len(bench.points)} point(s) ({distinct_points(bench)} distinct) for the {len(FREE)} constants "
+                f"of the full fit (which needs {len(FREE) + 1}): fitted {fitted}; held: {result.held_text()}")
+        warnings.warn(note, CalibrationWarning, stacklevel=2)
+        result = dataclasses.replace(result, warnings=(*result.warnings, note))
     if drops:
         notes = tuple(f"dropped point {d['point_id']} ({d['column']}): {d['reason']}" for d in drops)
         result = dataclasses.replace(result, warnings=result.warnings + notes)

@@ -99,13 +99,16 @@ def _cmd_calibrate(args: argparse.Namespace) -> None:
     if args.free:
         from .identification import run_parameter_calibration
 
+        if args.fit != "auto":
+            raise MechlossError("--fit chooses among the Eq 65 constants; with --free the keys say what is fitted")
+
         free = [k.strip() for k in args.free.split(",") if k.strip()]
         print(run_parameter_calibration(Path(args.data_dir), load_engine(args.engine), free, Path(args.out),
                                         channels=args.channels, n_samples=args.samples,
                                         profile=not args.no_profile, progress=_progress))
         return
     print(run_calibration(Path(args.data_dir), load_engine(args.engine), Path(args.out), hessian=args.hessian,
-                          n_samples=args.samples, progress=_progress, force=args.force))
+                          n_samples=args.samples, progress=_progress, force=args.force, fit=args.fit))
 
 
 def _cmd_virtual_bench(args: argparse.Namespace) -> None:
@@ -217,6 +220,9 @@ def build_parser() -> argparse.ArgumentParser:
     cal.add_argument("data_dir", help="bench data directory (points.csv, traces, metadata.toml)")
     _out(cal, "mechloss_calibration")
     cal.add_argument("--hessian", default="gauss-newton", choices=("gauss-newton", "exact", "limited-memory"))
+    cal.add_argument("--fit", default="auto", choices=("auto", "all", "overall", "k_pis"),
+                     help="Eq 65 constants to fit: all four (needs 5 points), one overall friction factor, k1_pis "
+                     "alone; auto = all when the points allow it, else overall (the held constants are named)")
     cal.add_argument("--free", help="comma-separated TOML keys to fit instead of the Eq 65 constants: any mix of "
                      "calibration.<factor> and freeable engine parameters (Gauss-Newton, schema bounds)")
     cal.add_argument("--channels", default="all", choices=("all", "total", "components"),

@@ -4,6 +4,7 @@ evaluation of a user's points file and the calibration on bench data, each writt
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Callable, Mapping
 from pathlib import Path
 
@@ -12,7 +13,7 @@ import pandas as pd
 
 from .baselines import chen_flynn_table
 from .bench import load_bench
-from .calibration import CalibrationOptions, CalibrationResult, calibrate
+from .calibration import FREE, CalibrationOptions, CalibrationResult, CalibrationWarning, calibrate
 from .cycle import CycleGrid
 from .engine.point_traces import TraceOptions, point_traces
 from .engine.pressure import map_summary
@@ -240,11 +241,12 @@ _RESIDUAL_UNITS = {"speed": "speed_rad_per_s", "measured": "measured_W", "modell
 
 
 def run_calibration(data_dir, spec: EngineSpec, out, *, hessian: str = "gauss-newton", n_samples: int = 720,
-                    progress: Callable[[str], None] | None = None, force: bool = False) -> str:
+                    progress: Callable[[str], None] | None = None, force: bool = False, fit: str = "auto") -> str:
     """Calibrate ``spec`` on the bench data directory ``data_dir`` and write a results folder ``out``:
     ``engine.toml`` (the engine with the fitted [calibration], readable by `load_engine`), ``report.md``,
     ``constants.csv``, ``covariance.csv``, ``residuals.csv``, ``parity.png``, ``residuals.png``, ``constants.png``.
-    Returns a one-paragraph summary."""
+    ``fit``: what to fit (`calibration.FITS`; "auto" fits one overall factor when the points cannot carry
+    all four constants). Returns a one-paragraph summary."""
     from .plots.calibration import plot_constants, plot_parity, plot_residual_map
 
     check_target(out, force)
@@ -254,7 +256,10 @@ def run_calibration(data_dir, spec: EngineSpec, out, *, hessian: str = "gauss-ne
     model = EngineLossModel(spec, ModelOptions(n_samples=n_samples))
     say(f"{meta['n_points_kept']} of {meta['n_points_read']} points kept; evaluating the model "
         f"(blow-by labyrinth for all points in one call)")
-    result = calibrate(bench, model, options=CalibrationOptions(hessian=hessian), drops=meta["dropped"])
+    with warnings.catch_warnings():    # the few-point note goes into the report and the summary
+        warnings.simplefilter("ignore", CalibrationWarning)
+        result = calibrate(bench, model, options=CalibrationOptions(hessian=hessian), drops=meta["dropped"],
+                           fit=fit)
     source = f"calibrated on {Path(data_dir).name} ({len(result.residuals)} points) by mechloss calibrate"
     with results_folder(out, force) as folder:
         (folder / "engine.toml").write_text(result.to_toml(spec, source), encoding="utf-8")
@@ -274,8 +279,9 @@ def run_calibration(data_dir, spec: EngineSpec, out, *, hessian: str = "gauss-ne
         save_figure(plot_constants(result), folder / "constants.png")
     values = ", ".join(f"{row.toml_key} = {row.value_toml:.4g} [{row.ci95_low_toml:.3g}, {row.ci95_high_toml:.3g}]"
                        for row in result.table().itertuples())
+    held = f"; held: {result.held_text()}" if result.names != FREE else ""
     return (f"{values}; R² = {result.r_squared:.4f}, RMSE = {result.rmse:.4g} W, Ipopt {result.status} in "
-            f"{result.iterations} iterations; results in {out}")
+            f"{result.iterations} iterations{held}; results in {out}")
 
 
 # ------------------------------------------------------------------------------------------ virtual bench

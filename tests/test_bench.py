@@ -240,6 +240,15 @@ def test_validate_for_calibration():
         bench_mod.validate_for_calibration(bench, 3)
     with pytest.raises(DataError, match="n_constants"):
         bench_mod.validate_for_calibration(bench, 0)
+    # stated uncertainties: as many points as constants (no residual degree of freedom) are enough
+    assert bench_mod.validate_for_calibration(bench, 3, min_dof=0) == {"n_points": 3, "n_constants": 3, "dof": 0}
+    with pytest.raises(DataError, match=r"calibration of 4 constants needs at least 4 operating points"):
+        bench_mod.validate_for_calibration(bench, 4, min_dof=0)
+    twice = bench_mod.BenchData(pd.concat([bench.points.iloc[:1]] * 2).assign(point_id=["a", "b"]),
+                                np.concatenate([bench.traces[:1]] * 2), GEOM, GRID)
+    assert bench_mod.distinct_points(twice) == 1
+    with pytest.raises(DataError, match="only 1 distinct operating point"):
+        bench_mod.validate_for_calibration(twice, 1, min_dof=1)
 
 
 def test_benchdata_checks_shapes_and_values():

@@ -10,12 +10,15 @@ the components' closed forms; coverage is a Monte Carlo over 40 noise seeds of t
 from __future__ import annotations
 
 import dataclasses
+import math
 import re
+import shutil
 import warnings
 
 import numpy as np
 import pandas as pd
 import pytest
+from scipy import stats
 
 from mechloss_casadi import calibration as cal
 from mechloss_casadi import virtual_bench as vb
@@ -172,8 +175,11 @@ def test_bad_input(setup):
     model, truth, inter = setup
     bench = vb.measure(truth, model, vb.Noise.off())
     few = BenchData(bench.points.iloc[:3], bench.traces[:3], bench.geometry, bench.grid, bench.uncertainty)
-    with pytest.raises(DataError, match="at least 5 operating points"):
-        cal.calibrate(few, model, interring={k: v[:3] for k, v in inter.items()})
+    with pytest.raises(DataError, match="calibration of 4 constants with confidence intervals needs at least 5 "
+                                        "operating points; the bench data has 3"):
+        cal.calibrate(few, model, interring={k: v[:3] for k, v in inter.items()}, fit="all")
+    with pytest.raises(SpecError, match="fit = 'some'"):
+        cal.calibrate(few, model, interring={k: v[:3] for k, v in inter.items()}, fit="some")
     with pytest.raises(DataError, match="raw"):
         cal.fit_factors(truth.raw[:, :3], _speed(truth), truth.loss, truth.loss)
     with pytest.raises(DataError, match="<= 0"):
@@ -291,7 +297,7 @@ def test_components_order_is_the_models():
 
 @pytest.mark.slow
 @pytest.mark.filterwarnings("ignore::mechloss_casadi.calibration.CalibrationWarning")
-def test_cli_calibrate_writes_a_loadable_results_folder(tmp_path):
+def test_cli_calibrate_writes_a_loadable_results_folder(tmp_path, capsys):
     """End to end on 5 synthetic points at 96 samples (the blow-by labyrinth runs for real: ≈0.5 s/point)."""
     from mechloss_casadi.cli import main
 
@@ -313,3 +319,106 @@ def test_cli_calibrate_writes_a_loadable_results_folder(tmp_path):
     assert back.k_bear == pytest.approx(constants.loc["k_bear", "value"], rel=1e-10)
     assert "Solve_Succeeded" in (out / "report.md").read_text(encoding="utf-8")
     assert main(["calibrate", str(tmp_path / "nothing"), "--samples", "96", "--out", str(tmp_path / "x")]) == 2
+    # two of the points: the full fit is refused on request, the default fits one overall factor
+    two = tmp_path / "two"
+    shutil.copytree(tmp_path / "data", two)
+    table = (two / "points.csv").read_text(encoding="utf-8").splitlines()
+    (two / "points.csv").write_text("\n".join(table[:3]) + "\n", encoding="utf-8")
+    args = ["calibrate", str(two), "--engine", str(tmp_path / "engine_in.toml"), "--samples", "96"]
+    assert main([*args, "--out", str(tmp_path / "r_all"), "--fit", "all"]) == 2
+    assert "calibration of 4 constants with confidence intervals needs at least 5" in capsys.readouterr().err
+    assert main([*args, "--out", str(tmp_path / "r2")]) == 0
+    printed = capsys.readouterr().out
+    assert "friction_scale = " in printed and "held: k_cool = 1, k_oil = 1, k_f = 1" in printed
+    scaled = load_engine(tmp_path / "r2" / "engine.toml").calibration
+    assert scaled.k_valv / scaled.k_bear == pytest.approx(spec.calibration.k_valv / spec.calibration.k_bear)
+    assert "held: k_cool" in (tmp_path / "r2" / "report.md").read_text(encoding="utf-8")
+
+
+def _closed_form_scale(column, y, sigma, stated: bool = True):
+    """Weighted least squares of y = s·c (one parameter, no solver): s and its 95 % half-width (Student t
+    with s² from the residuals; for m = 1 the normal quantile with the stated σ, or NaN when not stated)."""
+    w = 1.0 / sigma**2
+    s = float(np.sum(w * column * y) / np.sum(w * column**2))
+    m = len(y)
+    if m == 1:
+        return s, stats.norm.ppf(0.975) * math.sqrt(1.0 / np.sum(w * column**2)) if stated else math.nan
+    s2 = float(np.sum(w * (y - s * column) ** 2) / (m - 1))
+    return s, stats.t.ppf(0.975, m - 1) * math.sqrt(s2 / np.sum(w * column**2))
+
+
+def _friction(raw, w, base):
+    """Friction of [T18 Eq. 65] at the factors ``base`` and the fixed rest (pumps at theirs, auxiliaries 1) [W]."""
+    fixed = raw[:, 3:6] @ np.array([base.k_cool, base.k_oil, base.k_f]) + raw[:, 6:].sum(axis=1)
+    return raw[:, 0] * (base.k1_pis + base.k2_pis * w) + raw[:, 1] * base.k_bear + raw[:, 2] * base.k_valv, fixed
+
+
+@pytest.mark.parametrize("m", [1, 3])
+@pytest.mark.parametrize("fit", ["overall", "k_pis"])
+def test_few_point_fits_match_one_parameter_least_squares(setup, m, fit):
+    model, truth, _ = setup
+    base = model.spec.calibration
+    raw, w = truth.raw[:m], _speed(truth)[:m]
+    friction, fixed = _friction(raw, w, base)
+    y = (1.1 * friction + fixed) * (1.0 + 0.01 * np.array([1.0, -1.0, 0.5])[:m])   # 10 % more friction, scatter
+    sigma = 0.02 * y
+    if fit == "overall":
+        value, half = _closed_form_scale(friction, y - fixed, sigma)
+        assert value == pytest.approx(1.1, rel=0.02)
+    else:
+        value, half = _closed_form_scale(raw[:, 0], y - fixed - (friction - raw[:, 0] * base.k1_pis), sigma)
+    result = cal.fit_factors(raw, w, y, sigma, base=base, fit=fit)
+    assert result.values[0] == pytest.approx(value, rel=1e-7)
+    lo, hi = result.ci95[0]
+    assert (hi - lo) / 2 == pytest.approx(half, rel=1e-6)
+    others = {"k_cool", "k_oil", "k_f"} | ({"k2_pis", "k_bear", "k_valv"} if fit == "k_pis" else set())
+    assert set(result.held) == others
+    factors = result.to_factors()
+    if fit == "overall":
+        for name in cal.FREE:
+            assert getattr(factors, name) == pytest.approx(value * getattr(base, name), rel=1e-12)
+        var = result.covariance[0, 0]     # the four constants' covariance is rank one: k = s·k_base
+        cov = result.covariance_table()
+        assert list(cov.index) == ["calibration.k1_pis", "calibration.k2_pis_per_rpm", "calibration.k_bear",
+                                   "calibration.k_valv"]
+        assert cov.loc["calibration.k_bear", "calibration.k_valv"] == pytest.approx(var * base.k_bear * base.k_valv)
+    else:
+        assert factors.k1_pis == pytest.approx(value) and factors.k_bear == base.k_bear
+    assert (m == 1) == any("no residual degree of freedom" in note for note in result.warnings)
+
+
+def test_one_point_relative_weighting_refuses_the_interval_and_says_why(setup):
+    model, truth, _ = setup
+    raw, w = truth.raw[:1], _speed(truth)[:1]
+    friction, fixed = _friction(raw, w, model.spec.calibration)
+    result = cal.fit_factors(raw, w, 1.2 * friction + fixed, friction, base=model.spec.calibration, fit="overall",
+                             options=cal.CalibrationOptions(weighting="relative"))
+    assert result.values[0] == pytest.approx(1.2, rel=1e-8)
+    assert np.all(np.isnan(result.ci95))
+    assert any("no interval (s² cannot be estimated and the weights are no stated uncertainties)" in note
+               for note in result.warnings)
+
+
+@pytest.mark.parametrize("m", [1, 3])
+def test_calibrate_few_points_of_a_virtual_bench_recovers_the_overall_factor(setup, m):
+    # truth: every friction factor of the engine times 1.25 (the ratios the overall fit holds), no seal friction
+    model = setup[0]
+    base = model.spec.calibration
+    true = base.replace(**{n: 1.25 * getattr(base, n) for n in cal.FREE})
+    pts = reference_map(model.spec).iloc[[3, 12, 25][:m]].reset_index(drop=True)
+    sub_inter = simple_interring(model.traces(pts)["p_cyl"])
+    truth = vb.model_truth(model, pts, factors=true, seal_torque_per_speed=0.0, interring=sub_inter)
+    bench = vb.measure(truth, model, vb.Noise.off())
+    with pytest.warns(cal.CalibrationWarning, match=rf"{m} point\(s\) \({m} distinct\) for the 4 constants of "
+                      r"the full fit \(which needs 5\): fitted one factor friction_scale"):
+        result = cal.calibrate(bench, model, interring=sub_inter, options=cal.CalibrationOptions(
+            weighting="relative"))          # noise-free readings state no uncertainty
+    assert result.names == ("friction_scale",)
+    assert result.value("friction_scale") == pytest.approx(1.25, rel=1e-6)
+    assert "held: k_cool = 1, k_oil = 1, k_f = 1" in result.warnings[-1]
+    assert np.all(np.isfinite(result.ci95)) == (m > 1)       # one point, relative weights: interval refused
+    assert result.to_factors().k_valv == pytest.approx(1.25 * base.k_valv, rel=1e-6)
+    noisy = vb.measure(truth, model, vb.Noise(), seed=7)      # Table 2 noise: a finite, honest interval
+    with pytest.warns(cal.CalibrationWarning):
+        lo, hi = cal.calibrate(noisy, model, interring=sub_inter).interval("friction_scale")
+    assert 0.0 < lo < hi and hi - lo < 1.0

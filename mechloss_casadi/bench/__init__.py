@@ -13,6 +13,7 @@ from .data import (
     BenchData,
     Channel,
     Sigma,
+    distinct_points,
     parse_uncertainty,
     validate_for_calibration,
 )
@@ -35,6 +36,7 @@ __all__ = [
     "Channel",
     "Sigma",
     "bench_from_frames",
+    "distinct_points",
     "imep_of_traces",
     "load_bench",
     "load_mdf",

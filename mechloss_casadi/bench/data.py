@@ -222,23 +222,33 @@ def _check_finite(values: np.ndarray, name: str) -> None:
         raise DataError(f"{name}: {int(bad.sum())} non-finite value(s), first at index {first}")
 
 
-def validate_for_calibration(bench: BenchData, n_constants: int) -> dict:
+def distinct_points(bench: BenchData) -> int:
+    """Number of distinct operating points (points whose channels are all equal count once)."""
+    return len(bench.points.drop(columns=POINT_ID).drop_duplicates())
+
+
+def validate_for_calibration(bench: BenchData, n_constants: int, min_dof: int = 1) -> dict:
     """Check the data can identify ``n_constants`` calibration constants ([T18 Eq. 65]).
 
-    Raises `DataError` unless there are more distinct points than constants (fewer leave the least-squares
-    problem underdetermined; as many fit exactly and leave no degree of freedom for the confidence intervals);
-    points whose channels are all equal count once. Returns ``{"n_points", "n_constants", "dof"}``.
+    Raises `DataError` unless there are at least ``n_constants + min_dof`` distinct points (fewer than
+    ``n_constants`` leave the least-squares problem underdetermined; as many fit exactly and leave no degree
+    of freedom to estimate the confidence intervals from the residuals: ``min_dof = 0`` accepts that when the
+    1-sigma uncertainties are stated); points whose channels are all equal count once.
+    Returns ``{"n_points", "n_constants", "dof"}``.
     """
     if isinstance(n_constants, bool) or not isinstance(n_constants, int) or n_constants < 1:
         raise DataError(f"n_constants = {n_constants!r}: must be an integer >= 1")
-    n = len(bench.points)
-    if n <= n_constants:
-        raise DataError(f"calibration of {n_constants} constants with confidence intervals needs at least "
-                        f"{n_constants + 1} operating points; the bench data has {n} ({bench.point_ids})")
-    distinct = len(bench.points.drop(columns=POINT_ID).drop_duplicates())
-    if distinct <= n_constants:
+    if min_dof not in (0, 1):
+        raise DataError(f"min_dof = {min_dof!r}: must be 0 or 1")
+    n, need = len(bench.points), n_constants + min_dof
+    what = "with confidence intervals " if min_dof else ""
+    if n < need:
+        raise DataError(f"calibration of {n_constants} constants {what}needs at least {need} operating points; "
+                        f"the bench data has {n} ({bench.point_ids})")
+    distinct = distinct_points(bench)
+    if distinct < need:
         raise DataError(f"the {n} bench points hold only {distinct} distinct operating point(s) (equal values in "
-                        f"every channel); calibrating {n_constants} constants needs at least {n_constants + 1} "
+                        f"every channel); calibrating {n_constants} constants needs at least {need} "
                         f"at different speeds and loads")
     loss = bench.experimental_loss_power()
     if (loss <= 0).any():
