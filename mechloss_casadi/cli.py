@@ -112,10 +112,21 @@ def _cmd_calibrate(args: argparse.Namespace) -> None:
 
 
 def _cmd_virtual_bench(args: argparse.Namespace) -> None:
+    import shlex
+
+    from .engine.spec import load_engine
+    from .parameters import assignments
     from .run import write_virtual_bench
 
-    for path in write_virtual_bench(args.mode, Path(args.out), n_samples=args.samples, seed=args.seed,
-                                    progress=_progress):
+    words = ["mechloss", "virtual-bench", "--engine", args.engine, *[w for s in args.set for w in ("--set", s)],
+             "--truth", args.truth, "--noise", args.noise, *(["--components"] if args.components else []),
+             "--seed", str(args.seed), "--samples", str(args.samples), "--seal-torque-Nms", f"{args.seal_torque_Nms:g}",
+             *(["--points", args.points] if args.points else []), "--out", args.out]
+    for path in write_virtual_bench(load_engine(args.engine), Path(args.out), settings=assignments(args.set),
+                                    truth=args.truth, noise=args.noise, components=args.components, seed=args.seed,
+                                    n_samples=args.samples, seal_torque_per_speed=args.seal_torque_Nms,
+                                    points=Path(args.points) if args.points else None,
+                                    command=" ".join(shlex.quote(w) for w in words), progress=_progress):
         print(path)
 
 
@@ -252,13 +263,22 @@ def build_parser() -> argparse.ArgumentParser:
                     "0: run in this process, no Dask)")
     sw.set_defaults(func=_cmd_sweep)
 
-    vb = sub.add_parser("virtual-bench", help="write a synthetic bench data set of the reference engine "
-                        "(a: this model with known factors; b: Patton-Nitschke-Heywood friction)")
-    vb.add_argument("mode", choices=("a", "b"))
-    vb.add_argument("out", help="data directory to write")
-    vb.add_argument("--samples", type=int, default=720, help="crank-angle samples per cycle")
+    vb = _command(sub, "virtual-bench", _cmd_virtual_bench, "write a synthetic bench data set of an engine with "
+                  "chosen true values (docs/bench_data.md)")
+    vb.add_argument("--out", required=True, help="data directory to write")
+    vb.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="true value of a TOML key of "
+                    "the engine, in the key's unit (piston.top.tangential_force_N=25, calibration.k_bear=1.3); "
+                    "repeat for more")
+    vb.add_argument("--truth", default="model", choices=("model", "pnh"), help="true losses: this model with the "
+                    "engine's values, or the Patton-Nitschke-Heywood correlation (friction) + the model's pumps")
+    vb.add_argument("--noise", default="table2", choices=("none", "table2"), help="measurement errors: none "
+                    "(exact readings; the Table 2 1-sigma are still stated) or the accuracies of [T18 Table 2]")
+    vb.add_argument("--components", action="store_true", help="also write the per-component channels "
+                    "N_<component>_W with their 1-sigma (strip-down test, 2 %% assumed)")
     vb.add_argument("--seed", type=int, default=2018, help="seed of the measurement errors")
-    vb.set_defaults(func=_cmd_virtual_bench)
+    vb.add_argument("--seal-torque-Nms", type=float, default=0.0, help="unmodelled seal friction torque per crank "
+                    "speed [N·m·s/rad] added to the model truth")
+    vb.add_argument("--points", help="points CSV (default: the engine map)")
     return parser
 
 

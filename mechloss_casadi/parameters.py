@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import copy
 import math
+import tomllib
 from dataclasses import dataclass
 
 import casadi as ca
@@ -205,6 +206,25 @@ def edited_spec(spec: Section, changes: dict[str, object]) -> Section:
         else:
             node[leaf] = value
     return type(spec).from_table(table, getattr(spec, "name", "engine"))
+
+
+def assignments(items) -> dict[str, object]:
+    """``KEY=VALUE`` strings (a command line's ``--set``) → ``{key: value}``: the value is read as a TOML value
+    (``25``, ``1e-4``, ``"SAE 5W-30"``, ``true``), a bare word as a string; units are those of the key."""
+    out: dict[str, object] = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        key, text = key.strip(), text.strip()
+        if not sep or not key or not text:
+            raise SpecError(f"--set {item!r}: write KEY=VALUE with the TOML key path, e.g. "
+                            f"piston.top.tangential_force_N=25")
+        if key in out:
+            raise SpecError(f"--set {key}: given twice")
+        try:
+            out[key] = tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            out[key] = text
+    return out
 
 
 def nominal_vector(chosen: list[Parameter]) -> list[float]:

@@ -285,20 +285,35 @@ def run_calibration(data_dir, spec: EngineSpec, out, *, hessian: str = "gauss-ne
 
 
 # ------------------------------------------------------------------------------------------ virtual bench
-def write_virtual_bench(mode: str, out: Path, *, n_samples: int = 720, seed: int = 2018,
-                        progress: Callable[[str], None] = _quiet) -> list[Path]:
-    """A synthetic bench data set of the reference engine (`virtual_bench`, mode "a" or "b") written to
-    ``out`` in the `bench` layout; returns the files written."""
-    from .engine.spec import load_engine
-    from .virtual_bench import DATASETS, Noise, measure, write_dataset
+def write_virtual_bench(spec: EngineSpec, out: Path, *, settings: Mapping[str, object] | None = None,
+                        truth: str = "model", noise: str = "table2", components: bool = False, seed: int = 2018,
+                        n_samples: int = 720, seal_torque_per_speed: float = 0.0, points: Path | None = None,
+                        command: str | None = None, progress: Callable[[str], None] = _quiet) -> list[Path]:
+    """`mechloss virtual-bench`: a synthetic bench data set of ``spec`` with the TOML keys ``settings`` set to
+    their true values (key units, validated by the schema), written to ``out`` in the `bench` layout.
 
-    if mode not in DATASETS:
-        raise DataError(f"virtual bench mode {mode!r}: must be one of {sorted(DATASETS)}")
-    progress(f"building the model ({n_samples} samples)")
-    model = EngineLossModel(load_engine("tormos2018"), ModelOptions(n_samples=n_samples))
-    progress(f"true losses of mode {mode}")
-    truth = DATASETS[mode][1](model)
-    noise = Noise()
-    bench = measure(truth, model, noise, seed=seed)
-    command = f"mechloss virtual-bench {mode} {out} --samples {n_samples} --seed {seed}"
-    return write_dataset(out, truth, bench, command=command, seed=seed, noise=noise)
+    truth: "model" (this model with the true engine's factors, plus ``seal_torque_per_speed`` [N·m·s/rad]
+    unmodelled seal friction) or "pnh" (Patton-Nitschke-Heywood friction, `virtual_bench.correlation_truth`);
+    noise: "none" (exact readings, Table 2 1-sigma stated) or "table2" ([T18 Table 2] errors drawn with
+    ``seed``); components: also the per-component channels N_<component>_W with their 1-sigma; points: a
+    points CSV (default: the engine map). Returns the files written (with ``engine_true.toml``)."""
+    from .parameters import edited_spec
+    from .virtual_bench import NOISES, TRUTHS, Noise, measure, write_dataset
+
+    if truth not in TRUTHS:
+        raise DataError(f"virtual bench truth {truth!r}: must be one of {sorted(TRUTHS)}")
+    if noise not in NOISES:
+        raise DataError(f"virtual bench noise {noise!r}: must be one of {list(NOISES)}")
+    if components and truth != "model":
+        raise DataError("--components: the PNH correlation has no component split; use --truth model")
+    true_spec = edited_spec(spec, dict(settings or {}))
+    progress(f"building the model of the true engine ({n_samples} samples)")
+    model = EngineLossModel(true_spec, ModelOptions(n_samples=n_samples))
+    table = read_points(points, true_spec) if points is not None else None
+    progress(f"true losses ({truth})")
+    made = (TRUTHS[truth](model, table, factors=true_spec.calibration, seal_torque_per_speed=seal_torque_per_speed)
+            if truth == "model" else TRUTHS[truth](model, table))
+    drawn = Noise() if noise == "table2" else Noise.off()
+    bench = measure(made, model, drawn, seed=seed, components=components, stated=Noise())
+    return write_dataset(out, made, bench, command=command or f"mechloss virtual-bench --out {out}", seed=seed,
+                         noise=drawn, spec=true_spec, settings=settings)

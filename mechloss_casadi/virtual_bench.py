@@ -12,16 +12,21 @@ Two sources of the "true" mechanical losses N_fr + N_a of each operating point:
 
 The "engine" runs on the synthetic cylinder pressure of `engine.pressure` (true traces); its brake torque is
 M_e = (N_i,net − N_fr − N_a)/ω ([T18 Eq. 1]). `measure` then draws the bench readings: Gaussian errors with
-the 1-sigma accuracies of [T18] Table 2 as `bench.CHANNELS` states them (speed 2 rpm, torque 0.5 N·m, fuel
+the 1-sigma accuracies of [T18 Table 2] as `bench.CHANNELS` states them (speed 2 rpm, torque 0.5 N·m, fuel
 0.2 %, temperatures 1.5 K, ...), a pressure-transducer gain error per point (0.3 %, the same for all
 cylinders, as `bench.BenchData.experimental_loss_sigma` assumes), a pegging offset per point and cylinder,
 white noise per sample and the 0.01 bar resolution of the written files.
 
-Recreate the shipped data sets (``mechloss_casadi/data/bench/<name>/``) with the command driver
-`run.write_virtual_bench`::
+The true engine is any engine spec with chosen true values (`parameters.edited_spec`: TOML key paths in the
+keys' units, validated by the schema). The command ``mechloss virtual-bench --engine E [--set KEY=VALUE ...]
+[--truth model|pnh] [--noise none|table2] [--components] [--seed N] --out DIR`` (`run.write_virtual_bench`)
+writes a data set and records the true engine (``engine_true.toml``), the values set and the seed in
+metadata.toml. The shipped data sets (``mechloss_casadi/data/bench/<name>/``, README there) are recreated by::
 
-    mechloss virtual-bench a mechloss_casadi/data/bench/virtual_model_a
-    mechloss virtual-bench b mechloss_casadi/data/bench/virtual_pnh_b
+    mechloss virtual-bench --set calibration.k1_pis=0.8 --set calibration.k2_pis_per_rpm=1e-4 \
+        --set calibration.k_bear=1.3 --set calibration.k_valv=0.9 --seal-torque-Nms 5e-4 \
+        --out mechloss_casadi/data/bench/virtual_model_a
+    mechloss virtual-bench --truth pnh --out mechloss_casadi/data/bench/virtual_pnh_b
 """
 
 from __future__ import annotations
@@ -38,6 +43,7 @@ from .baselines import BaselineEngine, pnh_fmep
 from .bench import BenchData, parse_uncertainty, write_bench
 from .engine.factors import CalibrationFactors
 from .engine.pressure import boost_for_load
+from .engine.spec import EngineSpec, spec_to_toml
 from .errors import DataError
 from .model import COMPONENTS, EngineLossModel, active_components
 from .points import reference_map
@@ -157,7 +163,8 @@ def model_truth(model: EngineLossModel, points: pd.DataFrame | None = None,
     points, traces, table, indicated = _evaluate(model, points, interring, factors.vector())
     omega = points["speed"].to_numpy(float)
     loss = table["N_total"].to_numpy(float) + seal_torque_per_speed * omega**2
-    source = {"mode": "a: own model with known constants + unmodelled seal friction",
+    seal = " + unmodelled seal friction" if seal_torque_per_speed > 0 else " (no unmodelled effect)"
+    source = {"mode": f"a: own model with known constants{seal}",
               **{f"true_{k}": v for k, v in factors.to_table().items() if k != "source"},
               "seal_torque_per_speed_Nms": seal_torque_per_speed}
     return _truth("a", model, points, traces, table, indicated, loss, source, split=True)
@@ -183,11 +190,14 @@ def correlation_truth(model: EngineLossModel, points: pd.DataFrame | None = None
 
 
 def measure(truth: Truth, model: EngineLossModel, noise: Noise | None = None, seed: int = 0,
-            components: bool = False) -> BenchData:
-    """Bench readings of ``truth`` with measurement errors ``noise`` (default Table 2) → `BenchData`;
-    ``components``: also each component's power ``N_<component>`` [W] with its 1-sigma ``sigma_N_<component>``
-    (`Noise.component_relative` of the true value, at least 1 mW), as a strip-down test gives them."""
+            components: bool = False, stated: Noise | None = None) -> BenchData:
+    """Bench readings of ``truth`` with measurement errors drawn from ``noise`` (default [T18 Table 2]) →
+    `BenchData`; ``components``: also each component's power ``N_<component>`` [W] with its 1-sigma
+    ``sigma_N_<component>`` (`Noise.component_relative` of the true value, at least 1 mW), as a strip-down
+    test gives them. ``stated``: the 1-sigma the data set states ([uncertainty], sigma columns; default
+    ``noise``), e.g. Table 2 for exact readings (``noise=Noise.off()``) that a fit can still weigh."""
     noise = noise or Noise()
+    stated = stated or noise
     rng = np.random.default_rng(seed)
     pts = truth.points
     m = len(pts)
@@ -217,7 +227,7 @@ def measure(truth: Truth, model: EngineLossModel, noise: Noise | None = None, se
                 continue
             true = truth.components[:, i]
             table[f"N_{c}"] = true * (1 + normal(noise.component_relative))
-            table[f"sigma_N_{c}"] = np.maximum(noise.component_relative * np.abs(true), 1e-3)
+            table[f"sigma_N_{c}"] = np.maximum(stated.component_relative * np.abs(true), 1e-3)
     p = np.asarray(truth.traces["p_cyl"], float)
     _, _n, z = p.shape
     measured = (p * (1 + normal(noise.pressure_gain_relative))[:, None, None]
@@ -227,29 +237,45 @@ def measure(truth: Truth, model: EngineLossModel, noise: Noise | None = None, se
         measured = np.round(measured / step) * step
     if np.any(measured <= 0):
         raise DataError("measure: the noise made a cylinder pressure <= 0; reduce pegging/white noise")
-    return BenchData(table, measured, model.spec.geometry, model.grid, parse_uncertainty(noise.uncertainty_table()),
-                     FILE_UNITS)
+    return BenchData(table, measured, model.spec.geometry, model.grid,
+                     parse_uncertainty(stated.uncertainty_table()), FILE_UNITS)
 
 
 def write_dataset(path: str | Path, truth: Truth, bench: BenchData, *, command: str, seed: int,
-                  noise: Noise) -> list[Path]:
-    """Write ``bench`` in the bench layout with metadata.toml ([source]: synthetic, how made) and README.md."""
+                  noise: Noise, spec: EngineSpec | None = None, settings: Mapping[str, object] | None = None
+                  ) -> list[Path]:
+    """Write ``bench`` in the bench layout with metadata.toml ([source]: synthetic, how made, seed, the values
+    ``settings`` set on the engine) and README.md; with ``spec`` (the true engine) also ``engine_true.toml``."""
     source = {"synthetic": True, "generator": "mechloss_casadi.virtual_bench", "command": command, "seed": seed,
               "n_samples": bench.grid.n_samples, **dict(truth.source),
-              **{f"noise_{f.name}": getattr(noise, f.name) for f in dataclasses.fields(noise)}}
+              **{f"noise_{f.name}": getattr(noise, f.name) for f in dataclasses.fields(noise)},
+              **({"set": [f"{k}={v}" for k, v in settings.items()]} if settings else {})}
+    name = spec.name if spec is not None else "tormos2018"
+    description = spec.description if spec is not None else "reference engine of mechloss_casadi (DV6-type 1.6 l)"
+    if spec is not None:
+        source["true_engine"] = TRUE_ENGINE_FILE
     files = write_bench(path, bench, units=FILE_UNITS, metadata={
-        "engine": {"name": "tormos2018", "description": "reference engine of mechloss_casadi (DV6-type 1.6 l)"},
-        "source": source})
+        "engine": {"name": name, "description": description}, "source": source})
+    if spec is not None:
+        (Path(path) / TRUE_ENGINE_FILE).write_text(spec_to_toml(spec), encoding="utf-8")
+        files.append(Path(path) / TRUE_ENGINE_FILE)
+    errors = ("Readings carry Gaussian errors with the 1-sigma accuracies of Tormos et al. 2018, Table 2"
+              if any(getattr(noise, f.name) for f in dataclasses.fields(noise)) else
+              "Readings are exact (no noise drawn); metadata.toml [uncertainty] states the 1-sigma of the\n"
+              "instruments (Tormos et al. 2018, Table 2), which a fit uses as weights")
     readme = Path(path) / "README.md"
     readme.write_text(
         f"# Synthetic bench data (virtual test bench, mode {truth.mode})\n\n"
-        "NOT MEASURED DATA. Generated by `mechloss_casadi.virtual_bench` for the built-in reference engine\n"
-        f"`tormos2018`: {truth.source['mode']}.\n\n"
-        "Readings carry Gaussian errors with the 1-sigma accuracies of Tormos et al. 2018, Table 2 (see\n"
-        "metadata.toml [uncertainty] and [source]); traces are one cycle per cylinder at 0.01 bar resolution.\n\n"
-        f"Recreate with:\n\n    {command}\n", encoding="utf-8")
+        f"NOT MEASURED DATA. Generated by `mechloss_casadi.virtual_bench` for the engine `{name}`"
+        f"{f' ({TRUE_ENGINE_FILE})' if spec is not None else ''}:\n{truth.source['mode']}.\n\n"
+        f"{errors} (see\nmetadata.toml [uncertainty] and [source]); traces are one cycle per cylinder at 0.01 bar "
+        f"resolution.\n\nRecreate with:\n\n    {command}\n", encoding="utf-8")
     return [*files, readme]
 
 
-#: data-set mode → (name of the shipped data set, source of the true losses)
-DATASETS = {"a": ("virtual_model_a", model_truth), "b": ("virtual_pnh_b", correlation_truth)}
+#: file of a written data set that holds the true engine (the spec with the values set)
+TRUE_ENGINE_FILE = "engine_true.toml"
+#: source of the true losses by ``--truth``: this model (mode a) or the PNH correlation (mode b)
+TRUTHS = {"model": model_truth, "pnh": correlation_truth}
+#: noise by ``--noise``: none (exact readings, Table 2 stated) or the [T18 Table 2] accuracies
+NOISES = ("none", "table2")

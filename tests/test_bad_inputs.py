@@ -195,7 +195,8 @@ CATALOGUE: list[Case] = [
          CALIBRATE, ("distinct", "6 bench points")),
     Case("bench-one-speed", bench(points=lambda p: p.assign(speed_rpm=2000.0)), CALIBRATE,
          ("k1_pis", "k2_pis", "cannot identify")),
-    Case("bench-too-few-points", bench(points=lambda p: p.iloc[:3]), CALIBRATE, ("needs at least 5", "has 3")),
+    Case("bench-too-few-points", bench(points=lambda p: p.iloc[:3]), (*CALIBRATE, "--fit", "all"),
+         ("needs at least 5", "has 3")),
     Case("bench-points-not-utf8", {**bench(), "bench/points.csv": b"point_id,speed_rpm\n" + "\xe9t\xe9,1\n".encode(
         "latin-1")}, CALIBRATE, ("points.csv", "not UTF-8")),
     Case("bench-traces-empty", {**bench(), "bench/traces.csv": ""}, CALIBRATE, ("traces.csv", "empty")),

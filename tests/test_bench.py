@@ -247,8 +247,9 @@ def test_validate_for_calibration():
     twice = bench_mod.BenchData(pd.concat([bench.points.iloc[:1]] * 2).assign(point_id=["a", "b"]),
                                 np.concatenate([bench.traces[:1]] * 2), GEOM, GRID)
     assert bench_mod.distinct_points(twice) == 1
-    with pytest.raises(DataError, match="only 1 distinct operating point"):
-        bench_mod.validate_for_calibration(twice, 1, min_dof=1)
+    with pytest.raises(DataError, match=r"only 1 distinct operating point\(s\) \(equal values in every channel: "
+                                        r"\['a', 'b'\]\); copies add no information"):
+        bench_mod.validate_for_calibration(twice, 1, min_dof=0)     # copies never count, whatever the fit
 
 
 def test_benchdata_checks_shapes_and_values():

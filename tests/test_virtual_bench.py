@@ -140,3 +140,70 @@ def test_bad_input(setup):
     huge = dataclasses.replace(vb.Noise.off(), pegging_bar=50.0)
     with pytest.raises(DataError, match="<= 0"):
         vb.measure(truth, model, huge)
+
+
+POINTS_CSV = "point_id,speed_rpm,load_pct\np1,1500,50\np2,2500,75\np3,3500,25\n"
+
+
+def _virtual_bench(tmp_path, *extra, out="data"):
+    from mechloss_casadi.cli import main
+
+    (tmp_path / "points.csv").write_text(POINTS_CSV, encoding="utf-8")
+    return main(["virtual-bench", "--samples", "96", "--points", str(tmp_path / "points.csv"), "--out",
+                 str(tmp_path / out), *extra])
+
+
+def test_cli_writes_the_true_engine_its_values_and_component_channels(tmp_path):
+    """--set true values, exact readings, component channels: the energy balance [T18 Eq. 1] N_i,net − N_e of
+    the written readings equals the sum of the written component powers (friction + auxiliaries), and the
+    ring tension set moves the piston channel the way the ring friction scales."""
+    assert _virtual_bench(tmp_path, "--set", "piston.top.tangential_force_N=25", "--set", "calibration.k_bear=1.3",
+                          "--noise", "none", "--components", "--seed", "11") == 0
+    assert _virtual_bench(tmp_path, "--noise", "none", "--components", out="nominal") == 0
+    root = tmp_path / "data"
+    meta = tomllib.loads((root / "metadata.toml").read_text("utf-8"))
+    source = meta["source"]
+    assert source["seed"] == 11 and source["set"] == ["piston.top.tangential_force_N=25", "calibration.k_bear=1.3"]
+    assert source["true_k_bear"] == 1.3 and source["noise_torque_Nm"] == 0.0
+    assert "--set piston.top.tangential_force_N=25" in source["command"]
+    assert meta["uncertainty"]["torque_Nm"] == 0.5            # Table 2 stated for the exact readings
+    true = load_engine(root / source["true_engine"])
+    assert true.piston.top.tangential_force == 25.0 and true.calibration.k_bear == 1.3
+    spec = load_engine("tormos2018")
+    bench, info = load_bench(root, spec.geometry, CycleGrid(n_samples=96))
+    assert not info["dropped"] and len(bench.points) == 3
+    channels = [f"N_{c}" for c in ("piston", "bearings", "valvetrain", "coolant_pump", "oil_pump", "fuel_pump")]
+    total = bench.points[channels].sum(axis=1).to_numpy()
+    np.testing.assert_allclose(bench.experimental_loss_power(), total, rtol=1e-8)
+    np.testing.assert_allclose(bench.points["sigma_N_piston"], 0.02 * bench.points["N_piston"], rtol=1e-9)
+    nominal, _ = load_bench(tmp_path / "nominal", spec.geometry, CycleGrid(n_samples=96))
+    ratio = bench.points["N_piston"].to_numpy() / nominal.points["N_piston"].to_numpy()
+    assert np.all((ratio > 1.0) & (ratio < 1.0 + (25.0 - 15.0) / 15.0))   # top ring only: part of the piston
+    np.testing.assert_allclose(bench.points["N_bearings"] / nominal.points["N_bearings"],
+                               1.3 / spec.calibration.k_bear, rtol=1e-9)   # the factor scales the channel
+
+
+def test_cli_noise_is_table2_and_reproducible_by_seed(tmp_path):
+    assert _virtual_bench(tmp_path, "--seed", "5", out="a") == 0
+    assert _virtual_bench(tmp_path, "--seed", "5", out="b") == 0
+    assert _virtual_bench(tmp_path, "--seed", "6", out="c") == 0
+    text = {k: (tmp_path / k / "points.csv").read_text("utf-8") for k in "abc"}
+    assert text["a"] == text["b"] != text["c"]
+    source = tomllib.loads((tmp_path / "a" / "metadata.toml").read_text("utf-8"))["source"]
+    assert (source["noise_speed_rpm"], source["noise_torque_Nm"], source["noise_pressure_gain_relative"]) == (
+        2.0, 0.5, 0.003)                                          # [T18 Table 2]: ±2 rpm, 0.5 N·m, 0.3 %
+
+
+@pytest.mark.parametrize(("extra", "words"), [
+    (("--set", "piston.top.bogus_N=3"), ("piston.top", "unknown key", "bogus_N")),
+    (("--set", "piston.top.tangential_force_N=-5"), ("tangential_force_N = -5", "must be > 0")),
+    (("--set", "calibration.k_bear=1e6"), ("k_bear", "not plausible")),
+    (("--set", "piston.top.tangential_force_N"), ("KEY=VALUE",)),
+    (("--set", "calibration.k_bear=1", "--set", "calibration.k_bear=2"), ("given twice",)),
+    (("--truth", "pnh", "--components"), ("no component split",)),
+])
+def test_cli_refuses_bad_settings_naming_the_key(tmp_path, capsys, extra, words):
+    assert _virtual_bench(tmp_path, *extra) == 2
+    err = capsys.readouterr().err
+    assert all(w in err for w in words), err
+    assert not (tmp_path / "data").exists()

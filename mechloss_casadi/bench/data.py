@@ -233,7 +233,7 @@ def validate_for_calibration(bench: BenchData, n_constants: int, min_dof: int = 
     Raises `DataError` unless there are at least ``n_constants + min_dof`` distinct points (fewer than
     ``n_constants`` leave the least-squares problem underdetermined; as many fit exactly and leave no degree
     of freedom to estimate the confidence intervals from the residuals: ``min_dof = 0`` accepts that when the
-    1-sigma uncertainties are stated); points whose channels are all equal count once.
+    1-sigma uncertainties are stated). Points whose channels are all equal (copies) are refused.
     Returns ``{"n_points", "n_constants", "dof"}``.
     """
     if isinstance(n_constants, bool) or not isinstance(n_constants, int) or n_constants < 1:
@@ -246,10 +246,11 @@ def validate_for_calibration(bench: BenchData, n_constants: int, min_dof: int = 
         raise DataError(f"calibration of {n_constants} constants {what}needs at least {need} operating points; "
                         f"the bench data has {n} ({bench.point_ids})")
     distinct = distinct_points(bench)
-    if distinct < need:
+    if distinct < n:
+        copies = bench.points.drop(columns=POINT_ID).duplicated(keep=False).to_numpy()
         raise DataError(f"the {n} bench points hold only {distinct} distinct operating point(s) (equal values in "
-                        f"every channel); calibrating {n_constants} constants needs at least {need} "
-                        f"at different speeds and loads")
+                        f"every channel: {[str(p) for p in np.asarray(bench.point_ids)[copies]]}); copies add no "
+                        f"information and would fake degrees of freedom: remove them")
     loss = bench.experimental_loss_power()
     if (loss <= 0).any():
         bad = [bench.point_ids[i] for i in np.flatnonzero(loss <= 0)]
