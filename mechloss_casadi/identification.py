@@ -18,6 +18,8 @@ AD, Gauss-Newton Hessian, bounds = the schema's plausible ranges), plus what tot
 
 from __future__ import annotations
 
+import functools
+import itertools
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
@@ -30,7 +32,7 @@ from .calibration import DEFAULT_BOUNDS, CalibrationOptions, FitResult, _fit, _P
 from .engine.factors import FACTOR_NAMES, CalibrationFactors
 from .engine.spec import EngineSpec, spec_to_toml
 from .errors import DataError, SolverError, SpecError
-from .model import COMPONENTS, EngineLossModel, ModelOptions
+from .model import COMPONENTS, EngineLossModel, ModelOptions, component_factors
 from .units import to_si
 
 #: Data channels a fit can use: the total loss and each component's power [W].
@@ -75,7 +77,18 @@ class ParameterFit:
     collinear: tuple[tuple[str, str, float], ...]
     most_collinear: tuple[str, str, float] | None
     refused: Mapping[str, str]           # key -> why its interval is not reported
-    spec: EngineSpec                     # the engine with the fitted values
+    base: EngineSpec                     # the engine the fit started from
+    physical: tuple[parameters.Parameter, ...] = ()   # the free keys that are engine parameters
+
+    @functools.cached_property
+    def spec(self) -> EngineSpec:
+        """The engine with the fitted values, validated like a loaded file (built when first asked for)."""
+        values = dict(zip(self.keys, self.fit.values, strict=True))
+        fitted = self.base.with_calibration(self.base.calibration.replace(
+            source=f"fitted with {list(self.keys)} by mechloss_casadi.identification",
+            **{_FACTOR_KEYS[k]: float(v) for k, v in values.items() if k in _FACTOR_KEYS}))
+        fitted = parameters.with_values(fitted, {p.attrs: float(values[p.key]) for p in self.physical})
+        return parameters.edited_spec(fitted, {})
 
     def table(self) -> pd.DataFrame:
         """One row per key: value, standard error and 95 % interval in the key's TOML unit, or the reason."""
@@ -118,52 +131,93 @@ def _split(spec: EngineSpec, keys: Sequence[str]) -> tuple[list[str], list[param
     return factors, parameters.select(spec, [k for k in keys if k not in _FACTOR_KEYS])
 
 
+class ParameterProblem:
+    """The NLP of `fit_parameters` for one engine, free set, points, traces and channel names, built once;
+    `fit` solves it for new measured values and sigmas with the same Ipopt solver (y and σ are parameters of
+    the NLP), e.g. a Monte Carlo over noise draws."""
+
+    _count = itertools.count()
+
+    def __init__(self, spec: EngineSpec, free: Sequence[str], points: pd.DataFrame,
+                 traces: Mapping[str, np.ndarray], channels: Sequence[str], *, n_samples: int = 180,
+                 options: CalibrationOptions | None = None):
+        self.spec, self.points, self.traces = spec, points, traces
+        self.channels = tuple(channels)
+        self.options = options or CalibrationOptions()
+        self.factor_keys, self.physical = _split(spec, list(free))
+        self.keys = tuple(self.factor_keys) + tuple(p.key for p in self.physical)
+        model = EngineLossModel(spec, ModelOptions(n_samples=n_samples), free=tuple(p.key for p in self.physical))
+        m = len(points)
+        base = np.asarray(spec.calibration.vector(), float)
+        fidx = [FACTOR_NAMES.index(_FACTOR_KEYS[k]) for k in self.factor_keys]
+        physical, channels = self.physical, self.channels
+        self._symbolic = "MX" if physical else "SX"
+        if not physical:       # factors only: the powers are linear in them ([T18 Eq. 65]), evaluate once
+            table = model.evaluate(points, dict(traces))
+            raw = [ca.DM(table[f"{c}_raw"].to_numpy(float)) for c in COMPONENTS]
+            speed = ca.DM(points["speed"].to_numpy(float))
+
+            def linear(theta: ca.SX) -> ca.SX:
+                k = dict(zip(FACTOR_NAMES, map(float, base), strict=True))
+                k.update({_FACTOR_KEYS[key]: theta[j] for j, key in enumerate(self.factor_keys)})
+                power = [f * r for f, r in zip(component_factors(k, speed), raw, strict=True)]
+                return ca.vertcat(*[sum(power) if c == "N_total" else power[COMPONENTS.index(c)] for c in channels])
+
+        args, _ = model.arguments(points, dict(traces))
+        mapped = model.mapped(m)
+
+        def predict(theta: ca.MX) -> ca.MX:
+            k = ca.MX(ca.DM(base))
+            for j, i in enumerate(fidx):
+                k[i] = theta[j]
+            call = {n: ca.MX(ca.DM(v)) for n, v in args.items() if n not in ("factors", "params")}
+            call["factors"] = ca.repmat(k, 1, m)
+            if physical:
+                call["params"] = ca.repmat(theta[len(fidx):], 1, m)
+            out = mapped.call(call)
+            rows = [out["N_total"] if c == "N_total" else out["power"][COMPONENTS.index(c), :] for c in channels]
+            return ca.vec(ca.vertcat(*rows).T)          # channel-major: all points of channel 1, then 2, ...
+
+        self._predict = predict if physical else linear
+        self.theta0 = np.array([base[i] for i in fidx] + [p.nominal for p in physical], float)
+        bounds = [DEFAULT_BOUNDS.get(_FACTOR_KEYS[k], (1e-3, 20.0)) for k in self.factor_keys]
+        bounds += [p.search_bounds for p in physical]
+        self.lower, self.upper = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
+        span = np.where(np.isfinite(self.upper - self.lower), self.upper - self.lower, 1.0)
+        self.nominal = np.where(self.theta0 != 0.0, np.abs(self.theta0), 0.1 * span)
+        self.ids = [f"{pid}:{c}" for c in channels for pid in points["point_id"]]
+        self._key = f"parameter-problem-{next(self._count)}-{id(self)}".encode()
+
+    def fit(self, channels: Mapping[str, tuple[np.ndarray, np.ndarray]],
+            start: Mapping[str, float] | None = None) -> ParameterFit:
+        """Fit to ``{channel: (values [W], sigma [W])}`` (the channels this problem was built for); ``start``
+        in SI (default: the spec's values)."""
+        if tuple(channels) != self.channels:
+            raise DataError(f"channels {list(channels)}: this problem was built for {list(self.channels)}")
+        Observations(self.points, self.traces, channels)          # validates shapes and sigmas
+        theta0 = self.theta0
+        if start:
+            unknown = sorted(set(start) - set(self.keys))
+            if unknown:
+                raise SpecError(f"start values for {unknown}: not free; free keys: {list(self.keys)}")
+            theta0 = np.array([start.get(k, v) for k, v in zip(self.keys, theta0, strict=True)])
+        y = np.concatenate([np.asarray(channels[c][0], float) for c in self.channels])
+        sigma = np.concatenate([np.asarray(channels[c][1], float) for c in self.channels])
+        problem = _Problem(names=self.keys, model=self._predict, measured=y, sigma=sigma, nominal=self.nominal,
+                           lower=self.lower, upper=self.upper, ids=self.ids, symbolic=self._symbolic, key=self._key)
+        fit = _fit(problem, self.options, theta0)
+        return _report(self.spec, self.keys, self.factor_keys, self.physical, fit, problem, self.options)
+
+
 def fit_parameters(spec: EngineSpec, free: Sequence[str], data: Observations, *,
                    options: CalibrationOptions | None = None, n_samples: int = 180,
                    start: Mapping[str, float] | None = None) -> ParameterFit:
     """Fit the ``free`` keys to ``data`` (one Ipopt NLP, exact derivatives); ``start`` in SI (default: the
-    spec's values). The model is built on ``n_samples`` crank-angle samples (the traces' grid)."""
-    options = options or CalibrationOptions()
-    factor_keys, physical = _split(spec, list(free))
-    keys = tuple(factor_keys) + tuple(p.key for p in physical)
-    model = EngineLossModel(spec, ModelOptions(n_samples=n_samples), free=tuple(p.key for p in physical))
-    m = len(data.points)
-    args, _ = model.arguments(data.points, dict(data.traces))
-    mapped = model.mapped(m)
-    base = np.asarray(spec.calibration.vector(), float)
-    fidx = [FACTOR_NAMES.index(_FACTOR_KEYS[k]) for k in factor_keys]
-    channels = list(data.channels)
-
-    def predict(theta: ca.MX) -> ca.MX:
-        k = ca.MX(ca.DM(base))
-        for j, i in enumerate(fidx):
-            k[i] = theta[j]
-        call = {n: ca.MX(ca.DM(v)) for n, v in args.items() if n not in ("factors", "params")}
-        call["factors"] = ca.repmat(k, 1, m)
-        if physical:
-            call["params"] = ca.repmat(theta[len(fidx):], 1, m)
-        out = mapped.call(call)
-        rows = [out["N_total"] if c == "N_total" else out["power"][COMPONENTS.index(c), :] for c in channels]
-        return ca.vec(ca.vertcat(*rows).T)          # channel-major: all points of channel 1, then 2, ...
-
-    theta0 = np.array([base[i] for i in fidx] + [p.nominal for p in physical], float)
-    if start:
-        unknown = sorted(set(start) - set(keys))
-        if unknown:
-            raise SpecError(f"start values for {unknown}: not free; free keys: {list(keys)}")
-        theta0 = np.array([start.get(k, v) for k, v in zip(keys, theta0, strict=True)])
-    bounds = [DEFAULT_BOUNDS.get(_FACTOR_KEYS[k], (1e-3, 20.0)) for k in factor_keys]
-    bounds += [p.search_bounds for p in physical]
-    lower, upper = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
-    span = np.where(np.isfinite(upper - lower), upper - lower, 1.0)
-    nominal = np.where(theta0 != 0.0, np.abs(theta0), 0.1 * span)
-    y = np.concatenate([np.asarray(data.channels[c][0], float) for c in channels])
-    sigma = np.concatenate([np.asarray(data.channels[c][1], float) for c in channels])
-    ids = [f"{pid}:{c}" for c in channels for pid in data.points["point_id"]]
-    problem = _Problem(names=keys, model=predict, measured=y, sigma=sigma, nominal=nominal, lower=lower,
-                       upper=upper, ids=ids, symbolic="MX")
-    fit = _fit(problem, options, theta0)
-    return _report(spec, keys, factor_keys, physical, fit, problem, options)
+    spec's values). The model is built on ``n_samples`` crank-angle samples (the traces' grid); to re-fit
+    the same design to other values, build a `ParameterProblem` once."""
+    problem = ParameterProblem(spec, free, data.points, data.traces, tuple(data.channels), n_samples=n_samples,
+                               options=options)
+    return problem.fit(data.channels, start=start)
 
 
 def _report(spec, keys, factor_keys, physical, fit: FitResult, problem: _Problem,
@@ -194,17 +248,11 @@ def _report(spec, keys, factor_keys, physical, fit: FitResult, problem: _Problem
         elif lo < problem.lower[i] or hi > problem.upper[i]:
             refused[key] = (f"the linearised interval [{lo:.4g}, {hi:.4g}] (SI) leaves the allowed range "
                             f"[{problem.lower[i]:.4g}, {problem.upper[i]:.4g}]: the data do not support it")
-    values = dict(zip(keys, fit.values, strict=True))
-    fitted = spec.with_calibration(spec.calibration.replace(
-        source=f"fitted with {list(keys)} by mechloss_casadi.identification",
-        **{_FACTOR_KEYS[k]: float(values[k]) for k in factor_keys}))
-    fitted = parameters.with_values(fitted, {p.attrs: float(values[p.key]) for p in physical})
-    fitted = parameters.edited_spec(fitted, {})     # validated like a loaded file
     per_key = [float(to_si(1.0, "per_rpm")) if _FACTOR_KEYS[k] == "k2_pis" else 1.0 for k in factor_keys]
     per_key += [p.si_per_key_unit for p in physical]
     return ParameterFit(keys=keys, si_per_key=np.array(per_key), fit=fit, singular_values=fisher_sv,
                         collinear=collinear, most_collinear=pairs[0] if pairs else None, refused=refused,
-                        spec=fitted)
+                        base=spec, physical=tuple(physical))
 
 
 # ------------------------------------------------------------------------------------------ bench data

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import difflib
+import functools
 import math
 import types
 import typing
@@ -58,9 +59,15 @@ def _base_type(tp):
     return tp
 
 
+@functools.cache
+def _hints(cls) -> dict:
+    """The resolved type hints of a section class (cached: resolving them dominates loading a spec)."""
+    return typing.get_type_hints(cls)
+
+
 def _subsection(cls, f: dataclasses.Field):
     """The Section class of field ``f`` of ``cls`` when it is a nested table, else None."""
-    tp = _base_type(typing.get_type_hints(cls)[f.name])
+    tp = _base_type(_hints(cls)[f.name])
     return tp if isinstance(tp, type) and issubclass(tp, Section) else None
 
 
@@ -144,7 +151,7 @@ class Section:
         """Build the section from a TOML table (values in the keys' units); validate everything."""
         where = (cls.table or cls.__name__) if where is None else where
         table = dict(table or {})
-        hints = typing.get_type_hints(cls)
+        hints = _hints(cls)
         check_known(cls, table, where, nested=False)
         values = {}
         for f in cls.fields():
