@@ -295,7 +295,8 @@ def write_virtual_bench(spec: EngineSpec, out: Path, *, settings: Mapping[str, o
     truth: "model" (this model with the true engine's factors, plus ``seal_torque_per_speed`` [N·m·s/rad]
     unmodelled seal friction) or "pnh" (Patton-Nitschke-Heywood friction, `virtual_bench.correlation_truth`);
     noise: "none" (exact readings, Table 2 1-sigma stated) or "table2" ([T18 Table 2] errors drawn with
-    ``seed``); components: also the per-component channels N_<component>_W with their 1-sigma; points: a
+    ``seed``); components: also the per-component channels N_<component>_W with their 1-sigma (for "pnh" the
+    PNH terms mapped onto the components, `virtual_bench.PNH_COMPONENTS`); points: a
     points CSV (default: the engine map). Returns the files written (with ``engine_true.toml``)."""
     from .parameters import edited_spec
     from .virtual_bench import NOISES, TRUTHS, Noise, measure, write_dataset
@@ -304,8 +305,6 @@ def write_virtual_bench(spec: EngineSpec, out: Path, *, settings: Mapping[str, o
         raise DataError(f"virtual bench truth {truth!r}: must be one of {sorted(TRUTHS)}")
     if noise not in NOISES:
         raise DataError(f"virtual bench noise {noise!r}: must be one of {list(NOISES)}")
-    if components and truth != "model":
-        raise DataError("--components: the PNH correlation has no component split; use --truth model")
     true_spec = edited_spec(spec, dict(settings or {}))
     progress(f"building the model of the true engine ({n_samples} samples)")
     model = EngineLossModel(true_spec, ModelOptions(n_samples=n_samples))

@@ -8,7 +8,10 @@ Two sources of the "true" mechanical losses N_fr + N_a of each operating point:
 - mode ``b`` (`correlation_truth`): the friction of the independent Patton–Nitschke–Heywood correlations
   with the Sandoval–Heywood viscosity scaling (`baselines.pnh_fmep`: crankshaft + reciprocating + valve
   train) plus this model's auxiliaries (coolant, oil, fuel pumps) — to test whether the physics follows an
-  engine it did not generate.
+  engine it did not generate. Its component split maps the PNH terms onto this model's components
+  (`PNH_COMPONENTS`: piston = skirt + ring tension + ring gas loading, bearings = main and rod bearings,
+  valve train = cam bearings and seals, followers, valve oscillation); the crankshaft seals have no model
+  component and stay in the total only.
 
 The "engine" runs on the synthetic cylinder pressure of `engine.pressure` (true traces); its brake torque is
 M_e = (N_i,net − N_fr − N_a)/ω ([T18 Eq. 1]). `measure` then draws the bench readings: Gaussian errors with
@@ -39,7 +42,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from .baselines import BaselineEngine, pnh_fmep
+from .baselines import BaselineEngine, fmep_to_power, pnh_fmep
 from .bench import BenchData, parse_uncertainty, write_bench
 from .engine.factors import CalibrationFactors
 from .engine.pressure import boost_for_load
@@ -112,7 +115,7 @@ class Truth:
     traces: p_cyl, p_v2, p_v3 (points, n, z) [Pa]; raw (points, 6) model component powers at factors 1 [W];
     loss: true N_fr + N_a [W]; indicated: true N_i,net [W]; oil_dp [Pa]; coolant_flow [m³/s];
     source: how the losses were made (written to metadata.toml); components: true power of each component
-    (points, 6) [W] in `COMPONENTS` order, None when the source has no such split (mode b).
+    (points, len(COMPONENTS)) [W] in `COMPONENTS` order, None when the source has no such split.
     """
 
     mode: str
@@ -170,6 +173,16 @@ def model_truth(model: EngineLossModel, points: pd.DataFrame | None = None,
     return _truth("a", model, points, traces, table, indicated, loss, source, split=True)
 
 
+#: PNH terms (`baselines.pnh_fmep`) that make up each friction component of this model; the crankshaft seals
+#: (``crankshaft_seals``) are in no component
+PNH_COMPONENTS: dict[str, tuple[str, ...]] = {
+    "piston": ("piston_skirt", "ring_tension", "ring_gas_loading"),
+    "bearings": ("main_bearings", "main_bearing_turbulence", "rod_bearings"),
+    "valvetrain": ("cam_bearings", "cam_seals", "follower", "valve_oscillating_hydrodynamic",
+                   "valve_oscillating_mixed"),
+}
+
+
 def correlation_truth(model: EngineLossModel, points: pd.DataFrame | None = None,
                       engine: BaselineEngine | None = None, interring: Mapping[str, np.ndarray] | None = None
                       ) -> Truth:
@@ -186,7 +199,12 @@ def correlation_truth(model: EngineLossModel, points: pd.DataFrame | None = None
     auxiliaries = table[list(COMPONENTS[3:])].to_numpy(float).sum(axis=1)
     source = {"mode": "b: PNH (SAE 890836) + Sandoval-Heywood (SAE 2003-01-0725) friction, model auxiliaries",
               "baseline_follower": engine.follower, "baseline_layout": engine.layout}
-    return _truth("b", model, points, traces, table, indicated, friction + auxiliaries, source, split=False)
+    truth = _truth("b", model, points, traces, table, indicated, friction + auxiliaries, source, split=True)
+    components = truth.components.copy()
+    for c, terms in PNH_COMPONENTS.items():
+        components[:, COMPONENTS.index(c)] = fmep_to_power(sum(pnh.terms[t] for t in terms), engine.displacement,
+                                                           omega)
+    return dataclasses.replace(truth, components=components)
 
 
 def measure(truth: Truth, model: EngineLossModel, noise: Noise | None = None, seed: int = 0,

@@ -56,6 +56,21 @@ def test_mode_a_is_eq65_plus_seal_friction(setup):
     assert 50 < seal_4000 < 150          # "small": ~1-2 % of N_fr + N_a at 4000 rpm
 
 
+def test_mode_b_components_are_the_pnh_terms_and_the_seals_stay_in_the_total(setup):
+    model, points, inter, _ = setup
+    truth = vb.correlation_truth(model, points, interring=inter)
+    w = points["speed"].to_numpy()
+    terms = pnh_fmep(BaselineEngine.from_table({}), w, p_intake=boost_for_load(
+        model.spec.full_load, w, points["load"].to_numpy()), viscosity=model.spec.lubricant.get_oil().viscosity(
+        points["T_oil"].to_numpy())).terms
+    to_w = BaselineEngine.from_table({}).displacement * w / (4 * math.pi)       # W per Pa of FMEP, 4-stroke
+    piston = (terms["piston_skirt"] + terms["ring_tension"] + terms["ring_gas_loading"]) * to_w
+    np.testing.assert_allclose(truth.components[:, 0], piston, rtol=1e-12)
+    np.testing.assert_allclose(truth.loss - truth.components.sum(axis=1), terms["crankshaft_seals"] * to_w,
+                               rtol=1e-9)
+    np.testing.assert_array_equal(truth.components[:, 3:], truth.raw[:, 3:])   # the pumps are the model's
+
+
 def test_mode_b_is_pnh_friction_plus_auxiliaries(setup):
     model, points, inter, _ = setup
     truth = vb.correlation_truth(model, points, interring=inter)
@@ -200,7 +215,7 @@ def test_cli_noise_is_table2_and_reproducible_by_seed(tmp_path):
     (("--set", "calibration.k_bear=1e6"), ("k_bear", "not plausible")),
     (("--set", "piston.top.tangential_force_N"), ("KEY=VALUE",)),
     (("--set", "calibration.k_bear=1", "--set", "calibration.k_bear=2"), ("given twice",)),
-    (("--truth", "pnh", "--components"), ("no component split",)),
+    (("--points", "missing.csv"), ("missing.csv",)),
 ])
 def test_cli_refuses_bad_settings_naming_the_key(tmp_path, capsys, extra, words):
     assert _virtual_bench(tmp_path, *extra) == 2
