@@ -3,7 +3,10 @@
 Data set (b) (mechloss_casadi/data/bench/virtual_pnh_b) is SYNTHETIC: its N_fr + N_a come from the
 independent PNH/Sandoval–Heywood friction correlations plus this model's pumps, with [T18] Table 2 noise.
 The script loads it, fits k1_pis, k2_pis, k_bear, k_valv in one Ipopt NLP, compares the three Hessian
-options, prints the constants with 95 % intervals and writes a loadable engine TOML. About 2 minutes at 720
+options, prints the constants with 95 % intervals and writes a loadable engine TOML. On total-loss data the
+four constants are not identifiable (the split between piston, bearings and valve train is not seen): the
+reference engine's shipped constants come from component-resolved data instead
+(examples/recalibrate_reference_engine.py; the comment of [calibration] in tormos2018.toml). About 2 minutes at 720
 samples (the blow-by labyrinth of the model takes ≈1.5 s per point); ``--samples 180`` for a quick look.
 
 Run: python examples/calibrate_reference_engine.py [--samples 720] [--out calibrated_engine.toml]
