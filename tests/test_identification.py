@@ -272,3 +272,26 @@ def test_cli_recovers_the_truth_of_an_exact_virtual_bench_total_only_and_by_comp
         for key, value in truth.items():
             assert got[key] == pytest.approx(value, rel=1e-6), (name, key)
     capsys.readouterr()
+
+
+def test_reference_engine_constants_are_the_component_fit_to_pnh():
+    """tormos2018.toml's [calibration] recipe, redone independently: the PNH/Sandoval terms of each friction
+    component (`baselines.pnh_fmep`, mapped by `virtual_bench.PNH_COMPONENTS`) against the model's powers at
+    factors 1, weighted least squares with 2 % 1-sigma by numpy's lstsq (k_pis = k1 + k2·n on the piston,
+    one factor each on bearings and valve train), on the 28-point map at 180 samples (the shipped fit used
+    720: the constants agree to 0.1 %, k2_pis to 1.5 % of its value, a twentieth of its standard error)."""
+    from mechloss_casadi import virtual_bench as vb
+
+    truth = vb.correlation_truth(EngineLossModel(SPEC, OPT))
+    w = truth.points["speed"].to_numpy()
+
+    def wls(columns, y):
+        weight = 1.0 / (0.02 * y)
+        return np.linalg.lstsq(columns * weight[:, None], y * weight, rcond=None)[0]
+
+    k1, k2 = wls(np.column_stack([truth.raw[:, 0], truth.raw[:, 0] * w]), truth.components[:, 0])
+    (k_bear,), (k_valv,) = (wls(truth.raw[:, [i]], truth.components[:, i]) for i in (1, 2))
+    c = SPEC.calibration
+    assert (c.k1_pis, c.k_bear, c.k_valv) == pytest.approx((k1, k_bear, k_valv), rel=2e-3)
+    assert c.k2_pis == pytest.approx(k2, rel=0.03)
+    assert (c.k_cool, c.k_oil, c.k_f) == (1.0, 1.0, 1.0)
