@@ -346,7 +346,8 @@ def _fit(problem: _Problem, options: CalibrationOptions, start, cls=FitResult, s
         i, j = np.argsort(np.abs(vectors[:, 0]))[::-1][:2]
         raise DataError(f"the data cannot identify {problem.names[i]} and {problem.names[j]} separately "
                         f"(cond(JᵀJ) = {cond:.3g}): the points do not vary them independently (e.g. all at one "
-                        f"speed); add points at other speeds and loads or fix one")
+                        f"speed); add points at other speeds and loads, or fit fewer constants "
+                        f"(calibrate --fit overall or --fit k_pis)")
     cov = s2 * np.linalg.inv(j_theta.T @ j_theta) if np.isfinite(s2) and not singular else np.full((p, p), np.nan)
     std = np.sqrt(np.clip(np.diag(cov), 0.0, None))
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -158,8 +158,10 @@ def test_identifiability_warning_names_the_pair(setup):
                                                                       str(w.message)) for w in seen)
     assert result.warnings and np.all(np.isfinite(result.ci95))
     raw[:, 1] = 0.5 * raw[:, 2]                                      # exactly proportional: not separable at all
-    with pytest.raises(DataError, match=r"cannot identify (k_bear and k_valv|k_valv and k_bear)"):
+    with pytest.raises(DataError, match=r"cannot identify (k_bear and k_valv|k_valv and k_bear).*--fit overall"):
         cal.fit_factors(raw, _speed(truth), y * wiggle, 0.01 * y)
+    overall = cal.fit_factors(raw, _speed(truth), y * wiggle, 0.01 * y, fit="overall")   # what the data carry
+    assert np.all(np.isfinite(overall.ci95))
 
 
 def test_bound_warning(setup):
