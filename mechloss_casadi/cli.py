@@ -1,5 +1,5 @@
-"""Command line: ``mechloss run | evaluate | tdc | describe | calibrate | sensitivity | solve | sweep |
-virtual-bench | export-c | export-fmu``."""
+"""Command line: ``mechloss run | evaluate | tdc | describe | calibrate | sensitivity | design-experiment | solve |
+sweep | virtual-bench | export-c | export-fmu``."""
 
 from __future__ import annotations
 
@@ -149,6 +149,16 @@ def _cmd_sensitivity(args: argparse.Namespace) -> None:
                           free=free, progress=_progress))
 
 
+def _cmd_design_experiment(args: argparse.Namespace) -> None:
+    from .design import run_design
+    from .engine.spec import load_engine
+
+    free = [k.strip() for k in args.free.split(",") if k.strip()]
+    print(run_design(load_engine(args.engine), free, Path(args.candidates), args.n, Path(args.out),
+                     channels=args.channels, reference_csv=Path(args.reference) if args.reference else None,
+                     n_samples=args.samples, progress=_progress, force=args.force))
+
+
 def _cmd_sweep(args: argparse.Namespace) -> None:
     from .sweeps import sweep
 
@@ -247,6 +257,18 @@ def build_parser() -> argparse.ArgumentParser:
     se.add_argument("--components", action="store_true", help="also each component's power and FMEP")
     se.add_argument("--free", help="comma-separated TOML keys (default: every freeable parameter)")
     se.add_argument("--out", default="mechloss_sensitivity", help="results folder (replaced when complete)")
+
+    de = _command(sub, "design-experiment", _cmd_design_experiment, "choose the bench points that determine free "
+                  "keys best (D-optimal: greedy + Fedorov exchange on the exact Fisher information)",
+                  engine_required=True, samples=180)
+    de.add_argument("--free", required=True, help="comma-separated TOML keys to calibrate (calibration.<factor> "
+                    "and/or freeable engine parameters)")
+    de.add_argument("--candidates", required=True, help="points CSV of the candidate points (units in the names)")
+    de.add_argument("--n", type=int, required=True, help="number of points to choose (>= number of free keys)")
+    de.add_argument("--channels", default="total", choices=("total", "components"),
+                    help="what the bench measures: the total loss, or each component's power (strip-down)")
+    de.add_argument("--reference", help="points CSV of the reference design (default: the engine map, T18 Table 3)")
+    _out(de, "mechloss_design")
 
     so = sub.add_parser("solve", help="solve a declarative problem file (problems/*.toml)")
     so.add_argument("file", help="problem TOML file")

@@ -124,11 +124,49 @@ class ParameterFit:
         return "\n".join(head) + "\n" + spec_to_toml(self.spec)
 
 
-def _split(spec: EngineSpec, keys: Sequence[str]) -> tuple[list[str], list[parameters.Parameter]]:
+@dataclass(frozen=True)
+class FreeSet:
+    """A free set of keys (Eq-65 factors first, then physical parameters), with SI start values, search
+    bounds and the SI size of one unit of each key as written in TOML."""
+
+    keys: tuple[str, ...]
+    factor_keys: tuple[str, ...]
+    physical: tuple[parameters.Parameter, ...]
+    factor_index: tuple[int, ...]     # position of each factor key in FACTOR_NAMES
+    theta0: np.ndarray                # the spec's values [SI]
+    lower: np.ndarray
+    upper: np.ndarray
+    si_per_key: np.ndarray
+
+    @property
+    def physical_keys(self) -> tuple[str, ...]:
+        return tuple(p.key for p in self.physical)
+
+    def scale(self) -> np.ndarray:
+        """Scale of each key for the scaled variables x = θ/scale: |θ₀|, or a tenth of the search range
+        where θ₀ = 0."""
+        span = np.where(np.isfinite(self.upper - self.lower), self.upper - self.lower, 1.0)
+        return np.where(self.theta0 != 0.0, np.abs(self.theta0), 0.1 * span)
+
+
+def free_set(spec: EngineSpec, free: Sequence[str]) -> FreeSet:
+    """The keys ``free`` (TOML key paths: ``calibration.<factor>`` or freeable parameters) of ``spec``,
+    ordered factors first; clear errors for unknown, repeated or non-freeable keys."""
+    keys = list(free)
     if len(set(keys)) != len(keys) or not keys:
-        raise SpecError(f"free keys {list(keys)}: give at least one, each once")
-    factors = [k for k in keys if k in _FACTOR_KEYS]
-    return factors, parameters.select(spec, [k for k in keys if k not in _FACTOR_KEYS])
+        raise SpecError(f"free keys {keys}: give at least one, each once")
+    factor_keys = tuple(k for k in keys if k in _FACTOR_KEYS)
+    physical = tuple(parameters.select(spec, [k for k in keys if k not in _FACTOR_KEYS]))
+    fidx = tuple(FACTOR_NAMES.index(_FACTOR_KEYS[k]) for k in factor_keys)
+    base = np.asarray(spec.calibration.vector(), float)
+    bounds = [DEFAULT_BOUNDS.get(_FACTOR_KEYS[k], (1e-3, 20.0)) for k in factor_keys]
+    bounds += [p.search_bounds for p in physical]
+    per_key = [float(to_si(1.0, "per_rpm")) if _FACTOR_KEYS[k] == "k2_pis" else 1.0 for k in factor_keys]
+    per_key += [p.si_per_key_unit for p in physical]
+    return FreeSet(keys=factor_keys + tuple(p.key for p in physical), factor_keys=factor_keys, physical=physical,
+                   factor_index=fidx, theta0=np.array([base[i] for i in fidx] + [p.nominal for p in physical], float),
+                   lower=np.array([b[0] for b in bounds], float), upper=np.array([b[1] for b in bounds], float),
+                   si_per_key=np.array(per_key, float))
 
 
 class ParameterProblem:
@@ -144,12 +182,12 @@ class ParameterProblem:
         self.spec, self.points, self.traces = spec, points, traces
         self.channels = tuple(channels)
         self.options = options or CalibrationOptions()
-        self.factor_keys, self.physical = _split(spec, list(free))
-        self.keys = tuple(self.factor_keys) + tuple(p.key for p in self.physical)
-        model = EngineLossModel(spec, ModelOptions(n_samples=n_samples), free=tuple(p.key for p in self.physical))
+        self.free_set = fs = free_set(spec, free)
+        self.factor_keys, self.physical, self.keys = fs.factor_keys, fs.physical, fs.keys
+        model = EngineLossModel(spec, ModelOptions(n_samples=n_samples), free=fs.physical_keys)
         m = len(points)
         base = np.asarray(spec.calibration.vector(), float)
-        fidx = [FACTOR_NAMES.index(_FACTOR_KEYS[k]) for k in self.factor_keys]
+        fidx = fs.factor_index
         physical, channels = self.physical, self.channels
         self._symbolic = "MX" if physical else "SX"
         if not physical:       # factors only: the powers are linear in them ([T18 Eq. 65]), evaluate once
@@ -179,12 +217,7 @@ class ParameterProblem:
             return ca.vec(ca.vertcat(*rows).T)          # channel-major: all points of channel 1, then 2, ...
 
         self._predict = predict if physical else linear
-        self.theta0 = np.array([base[i] for i in fidx] + [p.nominal for p in physical], float)
-        bounds = [DEFAULT_BOUNDS.get(_FACTOR_KEYS[k], (1e-3, 20.0)) for k in self.factor_keys]
-        bounds += [p.search_bounds for p in physical]
-        self.lower, self.upper = np.array([b[0] for b in bounds]), np.array([b[1] for b in bounds])
-        span = np.where(np.isfinite(self.upper - self.lower), self.upper - self.lower, 1.0)
-        self.nominal = np.where(self.theta0 != 0.0, np.abs(self.theta0), 0.1 * span)
+        self.theta0, self.lower, self.upper, self.nominal = fs.theta0, fs.lower, fs.upper, fs.scale()
         self.ids = [f"{pid}:{c}" for c in channels for pid in points["point_id"]]
         self._key = f"parameter-problem-{next(self._count)}-{id(self)}".encode()
 
@@ -206,7 +239,7 @@ class ParameterProblem:
         problem = _Problem(names=self.keys, model=self._predict, measured=y, sigma=sigma, nominal=self.nominal,
                            lower=self.lower, upper=self.upper, ids=self.ids, symbolic=self._symbolic, key=self._key)
         fit = _fit(problem, self.options, theta0)
-        return _report(self.spec, self.keys, self.factor_keys, self.physical, fit, problem, self.options)
+        return _report(self.spec, self.free_set, fit, problem, self.options)
 
 
 def fit_parameters(spec: EngineSpec, free: Sequence[str], data: Observations, *,
@@ -220,8 +253,8 @@ def fit_parameters(spec: EngineSpec, free: Sequence[str], data: Observations, *,
     return problem.fit(data.channels, start=start)
 
 
-def _report(spec, keys, factor_keys, physical, fit: FitResult, problem: _Problem,
-            options: CalibrationOptions) -> ParameterFit:
+def _report(spec, fs: FreeSet, fit: FitResult, problem: _Problem, options: CalibrationOptions) -> ParameterFit:
+    keys = fs.keys
     j_x = fit.jacobian_x
     sv_j = np.linalg.svd(j_x, compute_uv=False)
     _, _, vt = np.linalg.svd(j_x, full_matrices=False)
@@ -248,11 +281,9 @@ def _report(spec, keys, factor_keys, physical, fit: FitResult, problem: _Problem
         elif lo < problem.lower[i] or hi > problem.upper[i]:
             refused[key] = (f"the linearised interval [{lo:.4g}, {hi:.4g}] (SI) leaves the allowed range "
                             f"[{problem.lower[i]:.4g}, {problem.upper[i]:.4g}]: the data do not support it")
-    per_key = [float(to_si(1.0, "per_rpm")) if _FACTOR_KEYS[k] == "k2_pis" else 1.0 for k in factor_keys]
-    per_key += [p.si_per_key_unit for p in physical]
-    return ParameterFit(keys=keys, si_per_key=np.array(per_key), fit=fit, singular_values=fisher_sv,
+    return ParameterFit(keys=keys, si_per_key=fs.si_per_key, fit=fit, singular_values=fisher_sv,
                         collinear=collinear, most_collinear=pairs[0] if pairs else None, refused=refused,
-                        base=spec, physical=tuple(physical))
+                        base=spec, physical=fs.physical)
 
 
 # ------------------------------------------------------------------------------------------ bench data
