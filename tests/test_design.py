@@ -58,7 +58,7 @@ def test_greedy_plus_exchange_equals_brute_force_on_eight_candidates():
 
 
 def test_fewer_points_than_keys_is_refused_by_name(info):
-    with pytest.raises(DataError, match="fewer points than keys is singular.*--n >= 4"):
+    with pytest.raises(DataError, match=r"fewer points than keys is singular.*--n >= 4"):
         d_optimal(info, 3)
     with pytest.raises(DataError, match="from 56 candidates"):
         d_optimal(info, 57)
