@@ -38,7 +38,7 @@ from __future__ import annotations
 
 import math
 import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -53,6 +53,7 @@ from .errors import DataError, SolverError, SpecError
 from .model import COMPONENTS, EngineLossModel
 from .schema import Section, param
 from .smooth import soft_minimum
+from .spec_checks import spec_checks
 from .units import from_si
 
 #: Decision variables in vector order.
@@ -270,6 +271,7 @@ class OptimisationResult:
         per-sample extreme (``true_extreme``, display unit) and its margin to the limit (``min_margin``, ratio),
         shadow price dN*/d(limit) [W per unit] (positive: raising the limit raises the optimal losses).
     bounds: one row per variable bound: variable, side, value, active, shadow price [W per unit].
+    design: one row per design parameter: key, unit and value, nominal, bounds as written in TOML.
     """
 
     settings: pd.DataFrame
@@ -286,6 +288,7 @@ class OptimisationResult:
     lam_g: np.ndarray
     lam_x: np.ndarray
     g: np.ndarray
+    design: pd.DataFrame = field(default_factory=pd.DataFrame)   # key, unit, value, nominal, lower, upper (TOML unit)
 
     @property
     def active_set(self) -> list[str]:
@@ -299,7 +302,7 @@ class _Group:
     """One named constraint group of one point: slice of g, limit, sense and display unit."""
 
     name: str
-    point: int
+    point: int | None            # None: one row for the whole design (a spec check of the design parameters)
     rows: slice
     limit: float
     unit: str
@@ -314,19 +317,30 @@ class LossOptimiser:
     that take one value for all points; ``weights`` (points,) of the objective (default all 1);
     ``traces``: optional measured p_cyl (points, n, z) [Pa]. ``sharpness``: ρ of the aggregated film/λ rows
     (None: one row per crank-angle sample, the unaggregated NLP).
+
+    ``design``: engine parameters (TOML key paths, free in ``model``: `EngineLossModel(spec, free=...)`) that
+    are decision variables too, one value for all points, within ``design_bounds`` ({key: (low, high)} SI;
+    default the schema's plausible range). With design parameters the film/λ limits hold at every point and
+    the spec's checks that depend on them (`spec_checks`: bearing c/r and L/D, Stribeck f_cr < f₀) are
+    constraints. Settings dicts carry the design values (SI) under their keys.
     """
 
     def __init__(self, model: EngineLossModel, points: pd.DataFrame, *, limits: OptimisationLimits | None = None,
                  free: Sequence[str] = VARIABLES, shared: Sequence[str] = (), weights=None, traces=None,
-                 sharpness: float | None = AGGREGATION_SHARPNESS):
+                 sharpness: float | None = AGGREGATION_SHARPNESS, design: Sequence[str] = (),
+                 design_bounds: Mapping[str, tuple[float, float]] | None = None):
         self.model, self.limits = model, limits or OptimisationLimits.from_table({})
         self.sharpness = sharpness
         self.points = points.reset_index(drop=True)
         self.free, self.shared = tuple(free), tuple(shared)
         bad = sorted(set(self.free) - set(VARIABLES)) + sorted(set(self.shared) - set(self.free))
-        if bad or not self.free:
+        if bad or not (self.free or design):
             raise SpecError(f"decision variables {list(self.free)} / shared {list(self.shared)}: {bad} not allowed;"
-                            f" free ⊆ {list(VARIABLES)}, shared ⊆ free, at least one free")
+                            f" free ⊆ {list(VARIABLES)}, shared ⊆ free, at least one free or a design parameter")
+        self.design, self._design_index, self.design_range = _design_variables(model, design, design_bounds or {})
+        nominal = model.params_nominal[self._design_index]
+        span = self.design_range[:, 1] - self.design_range[:, 0]
+        self.design_scale = np.where(nominal != 0.0, np.abs(nominal), 0.1 * span)   # x = θ/|θ₀|
         m = len(self.points)
         self.weights = np.ones(m) if weights is None else backend.finite(weights, "weights").reshape(-1)
         if self.weights.shape != (m,) or np.any(self.weights < 0) or not self.weights.sum() > 0:
@@ -338,12 +352,13 @@ class LossOptimiser:
         speed = self.points["speed"].to_numpy(float)
         self.baseline_settings = {
             "T_oil": self.points["T_oil"].to_numpy(float), "p_rail": self.points["p_rail"].to_numpy(float),
-            "coolant_flow": model.coolant_flow(self.points)}
+            "coolant_flow": model.coolant_flow(self.points),
+            **{p.key: np.full(len(self.points), p.nominal) for p in self.design}}
         self.rail_requirement = self.limits.rail_requirement(spec, speed, self.points["load"].to_numpy(float))
         lim = self.limits
         self.coolant_heat = lim.coolant_heat_fraction * self.points["fuel"].to_numpy(float) * spec.lower_heating_value
         self.sizes = {v: (1 if v in self.shared else m) for v in self.free}
-        self.n_x = sum(self.sizes.values())
+        self.n_x = sum(self.sizes.values()) + len(self.design)
         self._x = ca.MX.sym("x", self.n_x)
         self._k = ca.MX.sym("k", len(FACTOR_NAMES))
         objective, g, true_min, self.groups = self._graph(self._x, self._k)
@@ -372,10 +387,30 @@ class LossOptimiser:
                 np.broadcast_to(np.asarray(value, float).reshape(1, -1), (1, m)).copy()
         return out
 
-    def _model_call(self, settings: dict, factors):
-        args, _ = self.model.arguments(self.points, self.traces, factors, **settings)
+    def params_of(self, x):
+        """The model's ``params`` input (SI, `model.free` order; None without free parameters): the design
+        parameters from the scaled decision vector, every other free parameter at its nominal value."""
+        if not self.model.free:
+            return None
+        values = list(self.model.params_nominal)
+        start = self.n_x - len(self.design)
+        for j, i in enumerate(self._design_index):
+            values[i] = self.design_scale[j] * x[start + j]
+        return ca.vertcat(*values) if backend.is_symbolic(x) else np.asarray(values, float)
+
+    def _params_of_settings(self, settings: dict):
+        """``params`` of a settings dict: its design values (scalar or one per point, all equal) or nominal."""
+        values = np.array(self.model.params_nominal, float)
+        for j, p in enumerate(self.design):
+            if p.key in settings:
+                values[self._design_index[j]] = float(np.mean(settings[p.key]))
+        return values if self.model.free else None
+
+    def _model_call(self, settings: dict, factors, params=None):
+        operating = {v: settings[v] for v in VARIABLES}
+        args, _ = self.model.arguments(self.points, self.traces, factors, params, **operating)
         m = len(self.points)
-        if backend.is_symbolic(factors, *settings.values()):
+        if backend.is_symbolic(factors, params, *operating.values()):
             return self.model.mapped(m).call({k: v if backend.is_symbolic(v) else ca.MX(ca.DM(v))
                                               for k, v in args.items()})
         return {k: np.asarray(v) for k, v in self.model.mapped(m)(**args).items()}
@@ -392,13 +427,14 @@ class LossOptimiser:
 
     def _graph(self, x, factors):
         settings = self.settings_of(x)
-        out = self._model_call(settings, factors)
+        params = self.params_of(x)
+        out = self._model_call(settings, factors, params)
         objective = ca.mtimes(ca.sum1(self._powers(out, settings)), ca.DM(self.weights))
         g, groups, row = [], [], 0
         n, z = self.model.grid.n_samples, self.model.n_cylinders
         lim = self.limits
         traces = []
-        if "T_oil" in self.free:
+        if "T_oil" in self.free or self.design:
             traces = [("rod_film", out["rod_film"], z, lim.rod_film_min, "um"),
                       ("main_film", out["main_film"], z + 1, lim.main_film_min, "um"),
                       ("cam_lambda", out["cam_lambda"], 2 * z, lim.cam_lambda_min, "1")]
@@ -423,6 +459,13 @@ class LossOptimiser:
                 groups.append(_Group("rail_requirement", i, slice(row, row + 1), self.rail_requirement[i], "bar",
                                      False))
                 row += 1
+        for check in spec_checks(self.model) if self.design else ():
+            ratio = check.ratio(params)
+            if ca.depends_on(ratio, x):             # moved by a design parameter, not only by other free ones
+                g.append(ratio)
+                true.append(ratio)
+                groups.append(_Group(check.name, None, slice(row, row + 1), check.maximum, "1", True))
+                row += 1
         return objective, ca.vertcat(*g), ca.vertcat(*true), groups
 
     def _constraint_bounds(self):
@@ -442,6 +485,8 @@ class LossOptimiser:
             offset, scale = SCALING[v]
             lo += [(ranges[v][0] - offset) / scale] * self.sizes[v]
             hi += [(ranges[v][1] - offset) / scale] * self.sizes[v]
+        lo += list(self.design_range[:, 0] / self.design_scale)
+        hi += list(self.design_range[:, 1] / self.design_scale)
         return np.array(lo), np.array(hi)
 
     def scaled(self, settings: dict) -> np.ndarray:
@@ -453,17 +498,22 @@ class LossOptimiser:
             if self.sizes[v] == 1:
                 value = np.array([value @ self.weights / self.weights.sum()])
             parts.append((value - offset) / scale)
+        design = self._params_of_settings(settings)
+        if self.design:
+            values = np.clip(design[self._design_index], self.design_range[:, 0], self.design_range[:, 1])
+            parts.append(values / self.design_scale)
         return np.concatenate(parts)
 
     # ------------------------------------------------------------------------------ numeric evaluation
     def _point_losses_numeric(self, settings: dict, factors=None) -> np.ndarray:
         factors = self.model.spec.calibration.vector() if factors is None else factors
         rows = {v: np.asarray(settings[v], float).reshape(1, -1) for v in VARIABLES}
-        out = self._model_call(rows, np.asarray(factors, float))
+        out = self._model_call(rows, np.asarray(factors, float), self._params_of_settings(settings))
         return backend.finite(np.sum(self._powers(out, rows), axis=0).ravel(), "point losses")
 
     def point_losses(self, settings: dict, factors=None) -> np.ndarray:
-        """N_fr + N_a [W] per point at per-point SI ``settings`` (dict of (points,) arrays), numeric model."""
+        """N_fr + N_a [W] per point at per-point SI ``settings`` (dict of (points,) arrays; design parameters
+        under their keys, default nominal), numeric model."""
         return self._point_losses_numeric(settings, factors)
 
     # ------------------------------------------------------------------------------ solve
@@ -524,7 +574,7 @@ class LossOptimiser:
             values = g[grp.rows]
             worst = float(values.max() - 1.0) if grp.upper else float(1.0 - values.min())
             if worst > 1e-6:
-                pid = self.points["point_id"].iloc[grp.point]
+                pid = "all" if grp.point is None else self.points["point_id"].iloc[grp.point]
                 viol.append(f"{grp.name}@{pid} (limit {_display(grp.limit, grp.unit):g} {grp.unit}, violated by "
                             f"{100 * worst:.3g} %)")
         at_bound = [f"{v} at its {'lower' if abs(x[j] - lbx[j]) < 1e-6 else 'upper'} limit"
@@ -535,10 +585,21 @@ class LossOptimiser:
 
     def _names(self) -> list[str]:
         ids = self.points["point_id"].tolist()
-        return [f"{v}@{'all' if v in self.shared else ids[i]}" for v in self.free for i in range(self.sizes[v])]
+        return [f"{v}@{'all' if v in self.shared else ids[i]}" for v in self.free for i in range(self.sizes[v])] + \
+            [f"{p.key}@all" for p in self.design]
+
+    def _variable_scaling(self, name: str) -> tuple[float, float, str, float]:
+        """(offset, scale, engineering unit, SI per unit) of the decision variable named ``name``."""
+        if name in SCALING:
+            return (*SCALING[name], ENGINEERING_UNITS[name], _per_unit(ENGINEERING_UNITS[name]))
+        j = [p.key for p in self.design].index(name)
+        return 0.0, float(self.design_scale[j]), self.design[j].unit, self.design[j].si_per_key_unit
 
     def _result(self, x, g, lam_g, lam_x, factors, stats, elapsed) -> OptimisationResult:
         settings = {k: np.asarray(v, float).ravel() for k, v in self.settings_of(x).items()}
+        design = self.params_of(x)
+        settings.update({p.key: np.full(len(self.points), design[i]) for p, i in zip(self.design, self._design_index,
+                                                                                      strict=True)})
         n_opt = self.point_losses(settings, factors)
         n_base = self.point_losses(self.baseline_settings, factors)
         ids = self.points["point_id"].tolist()
@@ -548,6 +609,8 @@ class LossOptimiser:
             table[v] = settings[v]
             table[f"{v}_base"] = self.baseline_settings[v]
             table[f"{v}_{unit}"] = from_si(settings[v], unit)
+        for p in self.design:
+            table[p.key] = settings[p.key]
         losses = pd.DataFrame({"point_id": ids, "N_opt": n_opt, "N_base": n_base, "saving": n_base - n_opt,
                                "saving_pct": 100.0 * (n_base - n_opt) / n_base})
         true = np.asarray(self.true_minima(x, factors)).ravel()
@@ -558,26 +621,54 @@ class LossOptimiser:
             # dN*/dL of c(q(x)/L) ≥ 1 (or ≤ 1): ∂c/∂L = −(Σ ∂c/∂qᵢ·qᵢ)/L ≈ −c/L for the soft minimum and the rows
             price = -float(lam @ g[grp.rows]) * self.f_scale / grp.limit
             active = abs(slack) < ACTIVE_SLACK and np.any(np.abs(lam) > ACTIVE_MULTIPLIER)
-            rows.append({"name": grp.name, "point_id": ids[grp.point], "limit": grp.limit, "unit": grp.unit,
+            rows.append({"name": grp.name, "point_id": "all" if grp.point is None else ids[grp.point],
+                         "limit": grp.limit, "unit": grp.unit,
                          "limit_display": _display(grp.limit, grp.unit), "min_margin": abs(slack),
                          "true_extreme": _display(true[j] * grp.limit, grp.unit), "active": bool(active),
                          "shadow_price": price * _per_unit(grp.unit), "shadow_unit": f"W per {grp.unit}"})
         lbx, ubx = self.variable_bounds()
         bounds = []
         for j, name in enumerate(self._names()):
-            var, pid = name.split("@")
-            offset, scale = SCALING[var]
-            unit = ENGINEERING_UNITS[var]
+            var, pid = name.rsplit("@", 1)
+            offset, scale, unit, per_unit = self._variable_scaling(var)
             for side, b in (("lower", lbx[j]), ("upper", ubx[j])):
                 on_side = lam_x[j] < 0 if side == "lower" else lam_x[j] > 0
                 active = abs(x[j] - b) < ACTIVE_SLACK and abs(lam_x[j]) > ACTIVE_MULTIPLIER and on_side
                 price = -lam_x[j] * self.f_scale / scale if on_side else 0.0   # dN*/d(bound)
                 bounds.append({"variable": var, "point_id": pid, "side": side, "value": offset + scale * b,
-                               "active": bool(active), "shadow_price": price * _per_unit(unit),
+                               "active": bool(active), "shadow_price": price * per_unit,
                                "shadow_unit": f"W per {unit}"})
+        designed = pd.DataFrame([{"key": p.key, "unit": p.unit, "value": p.to_key_unit(settings[p.key][0]),
+                                  "nominal": p.to_key_unit(p.nominal), "lower": p.to_key_unit(lo),
+                                  "upper": p.to_key_unit(hi)}
+                                 for p, (lo, hi) in zip(self.design, self.design_range, strict=True)])
         return OptimisationResult(table, losses, pd.DataFrame(rows), pd.DataFrame(bounds),
                                   float(self.weights @ n_opt), float(self.weights @ n_base), stats["return_status"],
-                                  int(stats["iter_count"]), elapsed, factors, x, lam_g, lam_x, g)
+                                  int(stats["iter_count"]), elapsed, factors, x, lam_g, lam_x, g, designed)
+
+
+def _design_variables(model: EngineLossModel, keys: Sequence[str], bounds: Mapping[str, tuple[float, float]]):
+    """Design parameters among ``model.free``: (parameters, their positions in ``params``, SI ranges (k, 2))."""
+    free = [p.key for p in model.free]
+    missing = [k for k in keys if k not in free]
+    if missing:
+        raise SpecError(f"design parameters {missing}: not free in the model; build it with "
+                        f"EngineLossModel(spec, free=({', '.join(repr(k) for k in keys)},))")
+    if len(set(keys)) != len(keys):
+        raise SpecError(f"design parameters {list(keys)}: each once")
+    unknown = sorted(set(bounds) - set(keys))
+    if unknown:
+        raise SpecError(f"design bounds for {unknown}: not design parameters {list(keys)}")
+    params = [model.free[free.index(k)] for k in keys]
+    ranges = []
+    for p in params:
+        lo, hi = bounds.get(p.key, p.search_bounds)
+        allowed = (-math.inf if p.lower is None else p.lower, math.inf if p.upper is None else p.upper)
+        if not (allowed[0] <= lo < hi <= allowed[1] and math.isfinite(lo) and math.isfinite(hi)):
+            raise SpecError(f"design bounds of {p.key}: [{lo:g}, {hi:g}] (SI) must be finite, increasing and "
+                            f"inside the schema's allowed range [{allowed[0]:g}, {allowed[1]:g}] (SI)")
+        ranges.append((float(lo), float(hi)))
+    return tuple(params), [free.index(k) for k in keys], np.array(ranges, float).reshape(-1, 2)
 
 
 def _per_unit(unit: str) -> float:
@@ -659,25 +750,32 @@ class JointProblem:
         u = ca.MX.sym("u", p)
         base = opt.nlp(cal.factors(self.factors_of(u, delta)))
         lbx, ubx = opt.variable_bounds()
-        lbg, ubg = opt.lbg, opt.ubg
+        lbg_op, ubg = opt.lbg.copy(), opt.ubg
         g = base["g"]
         if delta > 0.0:   # at δ = 0 the set misfit ≤ misfit* is the point k* (u fixed at 0 by its bounds)
             g = ca.vertcat(g, cal.misfit(self.factors_of(u, delta)) / self.misfit_star)
-            lbg, ubg = np.r_[lbg, -np.inf], np.r_[ubg, 1.0 + delta]
+            ubg = np.r_[ubg, 1.0 + delta]
         nlp = {"x": ca.vertcat(base["x"], u), "f": base["f"], "g": g}
         u_bound = 1.0 if delta > 0.0 else 0.0
         lbx, ubx = np.r_[lbx, -u_bound * np.ones(p)], np.r_[ubx, u_bound * np.ones(p)]
         x0 = np.r_[opt.scaled(opt.baseline_settings), np.zeros(p)]      # the sequential solve's start
-        sol, stats, elapsed = run_ipopt(ipopt_solver(nlp, hessian), x0, lbx, ubx, lbg, ubg)
-        x, n_g = np.asarray(sol["x"]).ravel(), opt.lbg.size
-        g_all = np.asarray(sol["g"]).ravel()
-        if not stats["success"]:
-            raise SolverError("joint calibrate-and-optimise NLP failed: " +
-                              opt._failure_message(stats, x[:-p], g_all[:n_g], lbx[:-p], ubx[:-p]),
-                              status=stats["return_status"], stats=stats)
-        k_low = np.asarray(self.factors_of(x[-p:], delta), float).ravel()
-        low = opt._result(x[:-p], g_all[:n_g], np.asarray(sol["lam_g"]).ravel()[:n_g],
-                          np.asarray(sol["lam_x"]).ravel()[:-p], cal.factors(k_low), stats, elapsed)
+        solver, n_g, elapsed = ipopt_solver(nlp, hessian), opt.lbg.size, 0.0
+        for _ in range(1 + (REFINEMENTS if opt.sharpness else 0)):     # as LossOptimiser.solve: true minima on
+            lbg = np.r_[lbg_op, -np.inf] if delta > 0.0 else lbg_op     # the limits of active aggregated rows
+            sol, stats, seconds = run_ipopt(solver, x0, lbx, ubx, lbg, ubg)
+            elapsed += seconds
+            x = np.asarray(sol["x"]).ravel()
+            g_all, lam_g = np.asarray(sol["g"]).ravel(), np.asarray(sol["lam_g"]).ravel()
+            if not stats["success"]:
+                raise SolverError("joint calibrate-and-optimise NLP failed: " +
+                                  opt._failure_message(stats, x[:-p], g_all[:n_g], lbx[:-p], ubx[:-p]),
+                                  status=stats["return_status"], stats=stats)
+            k_low = np.asarray(self.factors_of(x[-p:], delta), float).ravel()
+            if not opt._refine(lbg_op, x[:-p], g_all[:n_g], lam_g[:n_g], cal.factors(k_low)):
+                break
+            x0 = x
+        low = opt._result(x[:-p], g_all[:n_g], lam_g[:n_g], np.asarray(sol["lam_x"]).ravel()[:-p],
+                          cal.factors(k_low), stats, elapsed)
         high, bound, k_high = self._highest(delta, sequential, hessian, max_high_iter)
         return JointResult(delta, self.misfit_star, self.k_star, sequential, low, high, bound, k_low, k_high,
                            cal.misfit(k_low), cal.misfit(k_high))

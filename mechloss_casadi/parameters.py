@@ -97,6 +97,10 @@ class Parameter:
         """SI value → the value as written in TOML."""
         return (si_value - to_si(0.0, self.unit)) / self.si_per_key_unit if self.unit != "1" else si_value
 
+    def from_key_unit(self, value: float) -> float:
+        """The value as written in TOML → SI."""
+        return _to_si(float(value), self.unit)
+
 
 def _key_unit(key: str) -> str:
     try:

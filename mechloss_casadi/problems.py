@@ -94,11 +94,37 @@ class VariablesSection(Section):
 
     free: tuple[str, ...] = param("free", VARIABLES, choices=None, doc=f"subset of {list(VARIABLES)}")
     shared: tuple[str, ...] | None = param("shared", None, doc="free variables with one value for all points")
+    design: tuple[str, ...] | None = param("design", None, doc="engine parameters (TOML key paths, e.g. "
+                                    "'bearings.rod_clearance_ratio_1') optimised with the operating variables, "
+                                    "one value for all points (EngineLossModel.parameters lists the freeable keys)")
+    design_lower: tuple[float, ...] | None = param("design_lower", None, doc="lower bound of each design "
+                                                   "parameter in its key's TOML unit (default: schema range)")
+    design_upper: tuple[float, ...] | None = param("design_upper", None, doc="upper bound of each design "
+                                                   "parameter in its key's TOML unit (default: schema range)")
 
     def __post_init__(self):
         bad = sorted(set(self.free) - set(VARIABLES)) + sorted(set(self.shared or ()) - set(self.free))
         if bad:
             raise SpecError(f"[variables]: {bad} not allowed; free ⊆ {list(VARIABLES)}, shared ⊆ free")
+        for name in ("design_lower", "design_upper"):
+            given = getattr(self, name)
+            if given is not None and len(given) != len(self.design or ()):
+                raise SpecError(f"[variables].{name}: {len(given)} values for {len(self.design or ())} design "
+                                "parameters")
+
+    def design_bounds(self, spec) -> dict[str, tuple[float, float]]:
+        """SI bounds of the design parameters given in the file ({} for the schema's plausible range)."""
+        from .parameters import select
+
+        out = {}
+        for i, p in enumerate(select(spec, self.design or ())):
+            lo, hi = p.search_bounds
+            if self.design_lower is not None:
+                lo = p.from_key_unit(self.design_lower[i])
+            if self.design_upper is not None:
+                hi = p.from_key_unit(self.design_upper[i])
+            out[p.key] = (lo, hi)
+        return out
 
 
 @dataclass(frozen=True)
@@ -231,9 +257,10 @@ def _optimiser(problem: ProblemFile, spec, say):
 
     points, weights = _points(problem.points, spec)
     say(f"building the model ({problem.problem.samples} samples) and traces of {len(points)} point(s)")
-    model = EngineLossModel(spec, ModelOptions(n_samples=problem.problem.samples))
     v = problem.variables
-    return LossOptimiser(model, points, limits=problem.limits, free=v.free, shared=v.shared or (), weights=weights)
+    model = EngineLossModel(spec, ModelOptions(n_samples=problem.problem.samples), free=v.design or ())
+    return LossOptimiser(model, points, limits=problem.limits, free=v.free, shared=v.shared or (), weights=weights,
+                         design=v.design or (), design_bounds=v.design_bounds(spec))
 
 
 #: SI units of the optimal-settings table's SI columns in settings.csv (beside their engineering-unit twins)
@@ -251,6 +278,8 @@ def _result_sections(res, opt, folder: Path, weighting: str) -> list[str]:
               folder / "losses.csv")
     write_csv(res.constraints, folder / "constraints.csv")
     write_csv(res.bounds, folder / "bounds.csv")
+    if len(res.design):
+        write_csv(res.design, folder / "design.csv")
     lines = [f"objective_W = {res.objective!r}", f"baseline_W = {res.baseline!r}", f'status = "{res.status}"',
              f"iterations = {res.iterations}", f"solve_time_s = {res.solve_time!r}",
              "active_set = [" + ", ".join(f'"{a}"' for a in res.active_set) + "]"]
@@ -269,6 +298,8 @@ def _result_sections(res, opt, folder: Path, weighting: str) -> list[str]:
             f"{100 * (1 - res.objective / res.baseline):.2f} %).",
             (f"Weights: {weighting}" if weighting else ""),
             "## Optimal settings\n\n" + markdown_table(settings, ".4g", index=False),
+            *(["## Design parameters (one value for all points; unit as in the TOML)\n\n" +
+               markdown_table(res.design, ".5g", index=False)] if len(res.design) else []),
             "## Losses\n\n" + markdown_table(res.losses, ".4g", index=False),
             "## Shadow prices of the active constraints (dN*/d limit of the weighted objective)\n\n" +
             (markdown_table(prices, ".4g", index=False) if len(prices) else "none active"),

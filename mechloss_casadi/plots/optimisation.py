@@ -58,7 +58,8 @@ def oil_curve(optimiser, result, temperatures=None) -> pd.DataFrame:
     lim = optimiser.limits
     temps = np.linspace(lim.T_oil_min, lim.T_oil_max, 41) if temperatures is None else np.asarray(temperatures)
     temps = np.unique(np.r_[temps, result.settings["T_oil"].to_numpy()])     # the optimum on the curve
-    settings = {k: result.settings[k].to_numpy() for k in ("T_oil", "p_rail", "coolant_flow")}
+    keys = ("T_oil", "p_rail", "coolant_flow", *(p.key for p in optimiser.design))   # design values at the optimum
+    settings = {k: result.settings[k].to_numpy() for k in keys}
     rows = []
     for T in temps:
         trial = dict(settings, T_oil=np.full_like(settings["T_oil"], T))

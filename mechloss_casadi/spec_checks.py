@@ -1,0 +1,66 @@
+"""Checks of the engine spec that become NLP constraints when their parameters are free.
+
+A loaded spec is validated on numbers; a design NLP that moves a free parameter (`EngineLossModel(spec,
+free=...)`) must keep those checks true at every iterate. `spec_checks` returns every check whose quantity
+depends on the model's free parameters, as a ratio q(θ) ≤ 1 (value / allowed maximum), written in terms
+of the ``params`` input of ``cycle_losses``:
+
+- bearings, rod and main: relative clearance c/r ≤ 0.02 (beyond, not a fluid-film journal bearing) and
+  L/D ≤ 1.5 (Ocvirk's short-bearing theory [T18 Eq. 21]) — `components.bearings`;
+- ring Stribeck curve: f_cr = B·S_cr^m < f₀, the mixed branch falls from the dry value to f_cr
+  [T18 Eqs. 10–11] — `components.piston.StribeckConstants`.
+
+The cam checks (flat-tappet convexity R_c > 0 and contact on the tappet face, roller undercut R′ > 0)
+depend on the base radius, the lift laws and the follower dimensions, none of which is freeable (the lift
+law and contact geometry are tabulated in numpy at load), so they stay load-time checks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from . import parameters
+from .model import EngineLossModel
+
+
+@dataclass(frozen=True)
+class SpecCheck:
+    """One check as a ratio to its allowed maximum (≤ 1 is valid), a function of the free parameters."""
+
+    name: str
+    ratio: ca.Function       # params (SI, model.free order) -> value / maximum
+    maximum: float
+    source: str
+
+
+def spec_checks(model: EngineLossModel) -> list[SpecCheck]:
+    """The checks of ``model.spec`` that depend on ``model.free`` (empty when nothing free touches them)."""
+    if not model.free:
+        return []
+    theta = ca.MX.sym("theta", len(model.free))
+    sym = parameters.symbolic_spec(model.spec, list(model.free), theta)
+    bearings = sym.bearings.resolved(sym.geometry.bore, model.spec.geometry.cylinders)
+    candidates = []
+    for kind in ("rod", "main"):
+        g = getattr(bearings, kind)
+        candidates += [(f"{kind}_bearing_clearance_ratio", g.clearance / (0.5 * g.diameter), 0.02,
+                        "fluid-film journal bearing: relative clearance c/r below 0.02 (components.bearings)"),
+                       (f"{kind}_bearing_length_ratio", g.length / g.diameter, 1.5,
+                        "short-bearing theory of Ocvirk [T18 Eq. 21]: L/D at most 1.5 (components.bearings)")]
+    stribeck = sym.piston.stribeck
+    candidates.append(("stribeck_f_cr_below_f0", stribeck.f_cr / stribeck.f0, 1.0,
+                       "[T18 Eqs. 10-11]: the mixed branch falls from f0 to f_cr = B·S_cr^m"))
+    checks = []
+    for name, value, maximum, source in candidates:
+        ratio = ca.MX(value) / maximum
+        if not ca.depends_on(ratio, theta):
+            continue
+        at = ca.Function("at", [theta], [ratio, ca.gradient(ratio, theta)])
+        value0, slope = (np.asarray(v, float).ravel() for v in at(model.params_nominal))
+        elasticity = np.abs(slope * model.params_nominal) / abs(value0[0])
+        if np.any(elasticity > 1e-9):     # L/D by the Table 4 rules is (a·bore)/(b·bore): the bore does not move it
+            checks.append(SpecCheck(name, ca.Function(name, [theta], [ratio]), maximum, source))
+    return checks
