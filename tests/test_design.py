@@ -69,7 +69,8 @@ def test_ties_go_to_the_earlier_candidate():
     assert d_optimal(np.einsum("ij,ik->ijk", v, v), 2) == [0, 2]
 
 
-def test_predicted_sigma_is_the_calibration_sigma_on_a_virtual_bench():
+@pytest.mark.parametrize("channels", ["total", "components"])
+def test_predicted_sigma_is_the_calibration_sigma_on_a_virtual_bench(channels):
     from mechloss_casadi import EngineLossModel, ModelOptions
     from mechloss_casadi.bench import BenchData, parse_uncertainty
     from mechloss_casadi.identification import bench_observations, fit_parameters
@@ -77,13 +78,16 @@ def test_predicted_sigma_is_the_calibration_sigma_on_a_virtual_bench():
 
     free = ["calibration.k_bear", "calibration.k_valv", "piston.top.tangential_force_N"]
     grid = reference_map(SPEC)
-    design = design_experiment(SPEC, free, grid, 6)
+    design = design_experiment(SPEC, free, grid, 6, channels=channels)
     points = grid.iloc[design.chosen].reset_index(drop=True)
     model = EngineLossModel(SPEC, ModelOptions(n_samples=180))
     truth = model_truth(model, points, factors=SPEC.calibration, seal_torque_per_speed=0.0)
-    exact = measure(truth, model, Noise.off())            # readings without error, Table 2 σ declared
-    bench = BenchData(exact.points, exact.traces, exact.geometry, exact.grid, parse_uncertainty(None))
-    fit = fit_parameters(SPEC, free, bench_observations(bench, model, "total"))
+    exact = measure(truth, model, Noise.off(), components=True)   # readings without error
+    table = exact.points.copy()                                   # declared σ: Table 2, strip-down 2 %
+    for c in design.candidates.channels if channels == "components" else ():
+        table[f"sigma_N_{c}"] = np.maximum(Noise().component_relative * table[f"N_{c}"].abs(), 1e-3)
+    bench = BenchData(table, exact.traces, exact.geometry, exact.grid, parse_uncertainty(None))
+    fit = fit_parameters(SPEC, free, bench_observations(bench, model, channels))
     assert fit.fit.values == pytest.approx(design.candidates.free.theta0, rel=1e-6)
     # the fit reports s·√diag((JᵀJ)⁻¹) with s² the residual variance; the design assumes σ known (s = 1)
     reported = fit.fit.std_error / np.sqrt(fit.fit.s2)
