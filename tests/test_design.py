@@ -72,7 +72,6 @@ def test_ties_go_to_the_earlier_candidate():
 @pytest.mark.parametrize("channels", ["total", "components"])
 def test_predicted_sigma_is_the_calibration_sigma_on_a_virtual_bench(channels):
     from mechloss_casadi import EngineLossModel, ModelOptions
-    from mechloss_casadi.bench import BenchData, parse_uncertainty
     from mechloss_casadi.identification import bench_observations, fit_parameters
     from mechloss_casadi.virtual_bench import Noise, measure, model_truth
 
@@ -82,11 +81,7 @@ def test_predicted_sigma_is_the_calibration_sigma_on_a_virtual_bench(channels):
     points = grid.iloc[design.chosen].reset_index(drop=True)
     model = EngineLossModel(SPEC, ModelOptions(n_samples=180))
     truth = model_truth(model, points, factors=SPEC.calibration, seal_torque_per_speed=0.0)
-    exact = measure(truth, model, Noise.off(), components=True)   # readings without error
-    table = exact.points.copy()                                   # declared σ: Table 2, strip-down 2 %
-    for c in design.candidates.channels if channels == "components" else ():
-        table[f"sigma_N_{c}"] = np.maximum(Noise().component_relative * table[f"N_{c}"].abs(), 1e-3)
-    bench = BenchData(table, exact.traces, exact.geometry, exact.grid, parse_uncertainty(None))
+    bench = measure(truth, model, Noise.off(), components=True, stated=Noise())   # exact readings, Table 2 σ
     fit = fit_parameters(SPEC, free, bench_observations(bench, model, channels))
     assert fit.fit.values == pytest.approx(design.candidates.free.theta0, rel=1e-6)
     # the fit reports s·√diag((JᵀJ)⁻¹) with s² the residual variance; the design assumes σ known (s = 1)
