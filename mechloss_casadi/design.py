@@ -37,6 +37,7 @@ from .engine.spec import EngineSpec
 from .errors import DataError
 from .identification import FreeSet, free_set
 from .model import COMPONENTS, EngineLossModel, ModelOptions, active_components
+from .virtual_bench import Noise
 
 #: which channels the bench will measure: the total loss, or each component's power (strip-down)
 CHANNEL_SETS: tuple[str, ...] = ("total", "components")
@@ -70,8 +71,6 @@ def point_information(spec: EngineSpec, free: Sequence[str], points: pd.DataFram
     """`PointInformation` of the SI ``points`` (`points.points_from_frame`) for the keys ``free``, on
     synthetic traces unless ``traces`` are given. ``uncertainty``: the bench's ``[uncertainty]`` table
     (1-sigma, default [T18] Table 2, `bench.parse_uncertainty`)."""
-    from .virtual_bench import Noise
-
     if channels not in CHANNEL_SETS:
         raise DataError(f"channels = {channels!r}: must be one of {list(CHANNEL_SETS)}")
     fs = free_set(spec, free)
