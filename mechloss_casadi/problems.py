@@ -2,7 +2,8 @@
 
 A problem file has a ``[problem]`` table (``kind``, engine, grid, Hessian) and, depending on the kind,
 ``[points]`` (reference-map point ids or speeds × loads, optional weights and the weighting's source),
-``[variables]`` (free and shared decision variables), ``[limits]`` (`optimisation.OptimisationLimits`),
+``[variables]`` (free and shared decision variables; ``design``: engine parameters optimised with them),
+``[limits]`` (`optimisation.OptimisationLimits`),
 ``[bench]`` (data set for calibration and the joint problem) and ``[joint]`` (δ of the ε-constraint),
 ``[follower]`` (load of the tappet → roller prediction). Every table is a `schema.Section`: unknown keys and
 out-of-range values raise `SpecError` naming the key. Kinds:
