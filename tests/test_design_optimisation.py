@@ -32,14 +32,14 @@ def clearance_model():
 
 @pytest.fixture(scope="module")
 def film_limited(clearance_model):
-    opt = LossOptimiser(clearance_model, _point("n1500_l100"), free=("T_oil",), design=(KEY,),
-                        limits=OptimisationLimits.from_table({"rod_film_min_um": 1.2}))
+    opt = LossOptimiser(clearance_model, _point("n3000_l100"), free=("T_oil",), design=(KEY,),
+                        limits=OptimisationLimits.from_table({"rod_film_min_um": 2.0}))
     return opt, opt.solve()
 
 
 def test_film_limit_binds_and_the_optimum_satisfies_kkt(film_limited):
     opt, res = film_limited
-    assert res.active_set == ["rod_film@n1500_l100"]
+    assert res.active_set == ["rod_film@n3000_l100"]
     row = next(j for j, grp in enumerate(opt.groups) if grp.name == "rod_film")
 
     def loss(x):
@@ -60,7 +60,7 @@ def test_film_limit_binds_and_the_optimum_satisfies_kkt(film_limited):
     assert ratios[0] > 0 and ratios[0] == pytest.approx(ratios[1], rel=1e-2)
     # the reported shadow price dN*/d(limit) is the same multiplier, per µm of film
     price = res.constraints.set_index("name").loc["rod_film", "shadow_price"]
-    assert price == pytest.approx(ratios[0] / 1.2, rel=2e-2)
+    assert price == pytest.approx(ratios[0] / 2.0, rel=2e-2)
 
 
 def test_one_dimensional_scans_at_the_optimum(film_limited):
@@ -105,7 +105,7 @@ def test_clearance_check_is_c_over_r_of_the_resolved_bearing(clearance_model):
 
 
 def test_design_parameters_must_be_free_and_bounded_inside_the_schema(clearance_model):
-    point = _point("n1500_l100")
+    point = _point("n3000_l100")
     with pytest.raises(SpecError, match=r"piston\.top\.tangential_force_N.*not free in the model"):
         LossOptimiser(clearance_model, point, free=("T_oil",), design=("piston.top.tangential_force_N",))
     with pytest.raises(SpecError, match=r"design bounds of bearings\.rod_clearance_ratio_1.*allowed range"):
