@@ -45,6 +45,12 @@ def test_d_optimal_beats_the_grid_prefix_and_random_subsets(info):
         assert best >= log_det(info[rng.choice(len(info), n, replace=False)].sum(axis=0))
 
 
+def test_d_optimal_28_points_beat_the_table3_grid_they_include(info):
+    """The candidates hold the 28 grid points themselves (first 28) and the grid 20 K hotter: 28 D-optimal
+    points cannot be worse than the grid, and the exchange finds better ones."""
+    assert log_det(info[d_optimal(info, 28)].sum(axis=0)) > log_det(info[:28].sum(axis=0)) + 0.1
+
+
 def test_greedy_plus_exchange_equals_brute_force_on_eight_candidates():
     two = point_information(SPEC, ["calibration.k_bear", "piston.top.tangential_force_N"],
                             reference_map(SPEC).iloc[::3].head(8)).rows
