@@ -14,7 +14,7 @@ from __future__ import annotations
 import copy
 import math
 import tomllib
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import pandas as pd
@@ -54,6 +54,11 @@ NOT_FREEABLE: dict[str, str] = {
     "calibration.": "Eq-65 factors: already the `factors` input of cycle_losses",
 }
 
+#: Leaves that cannot be symbols in a roller-follower engine: its contact geometry (pitch curve, curvature,
+#: speeds and the roller's angular acceleration) is tabulated in numpy at load [T18 Eqs A.10–A.23].
+ROLLER_GEOMETRY: dict[str, str] = {
+    key: "hard for now: the roller's contact geometry is tabulated in numpy at load"
+    for key in ("valvetrain.roller_radius_mm", "valvetrain.follower_offset_mm")}
 
 #: Freeable leaves that also shape the synthetic cylinder-pressure traces. Derivatives w.r.t. them hold the
 #: traces fixed (as with measured traces); a rebuilt model with synthetic traces also moves the traces.
@@ -156,6 +161,9 @@ def inventory(spec: Section) -> list[Parameter]:
                 plausible=None if plausible is None else tuple(_to_si(float(v), unit) for v in plausible)))
 
     walk(spec, (), ())
+    if getattr(getattr(spec, "valvetrain", None), "follower", None) == "roller":
+        rows = [replace(p, reason=ROLLER_GEOMETRY[p.key]) if p.key in ROLLER_GEOMETRY and p.freeable else p
+                for p in rows]
     return rows
 
 

@@ -102,3 +102,24 @@ def test_params_are_checked(free_all, two_points):
     points, traces = two_points
     with pytest.raises(Exception, match="params"):
         free_all.evaluate(points, traces, params=free_all.params_nominal[:-1])
+
+
+def test_roller_engine_lists_its_parameters_and_frees_its_pin_radius(two_points):
+    """A roller-follower engine: the contact geometry (R_f, offset) is tabulated at load, so those two keys are
+    refused with the reason; the roller-pin radius (pin friction, symbolic) is free and equals a rebuild."""
+    roller = prm.edited_spec(SPEC, {"valvetrain.follower": "roller"})
+    table = EngineLossModel(roller, OPT).parameters.set_index("key")
+    for key in prm.ROLLER_GEOMETRY:
+        assert not table.loc[key, "freeable"] and "tabulated" in table.loc[key, "reason"]
+        with pytest.raises(SpecError, match="tabulated"):
+            EngineLossModel(roller, OPT, free=(key,))
+    key = "valvetrain.roller_pin_radius_mm"
+    assert table.loc[key, "freeable"]
+    points, traces = two_points
+    free = EngineLossModel(roller, OPT, free=(key,))
+    radius_mm = 1.5 * table.loc[key, "nominal"]
+    got = free.evaluate(points, traces, params=[radius_mm * 1e-3])[OUTPUTS].to_numpy()
+    want = EngineLossModel(prm.edited_spec(roller, {key: radius_mm}), OPT) \
+        .evaluate(points, traces)[OUTPUTS].to_numpy()
+    assert np.max(np.abs(got - free.evaluate(points, traces)[OUTPUTS].to_numpy()) / np.abs(want)) > 1e-9
+    np.testing.assert_allclose(got, want, rtol=1e-10, atol=0)
