@@ -45,7 +45,9 @@ GROUPS: dict[str, tuple[list[str], list[str]]] = {
                 "tests/test_blowby.py", "tests/test_independent_traces.py", "tests/test_mutation_survivors.py"]),
     "calibration": (["mechloss_casadi/calibration.py"],
                     ["tests/test_calibration.py", "tests/test_independent_calibration.py"]),
-    "model": (["mechloss_casadi/model.py"], ["tests/test_model.py", "tests/test_independent_traces.py"]),
+    "model": (["mechloss_casadi/model.py"],
+              ["tests/test_model.py", "tests/test_independent_traces.py", "tests/test_parameters.py",
+               "tests/test_mutation_survivors.py"]),
 }
 
 
