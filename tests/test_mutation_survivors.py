@@ -40,7 +40,7 @@ from mechloss_casadi.cycle import CycleGrid
 from mechloss_casadi.engine.kinematics import Geometry, cylinder_volume
 from mechloss_casadi.engine.spec import load_engine
 from mechloss_casadi.engine.traces import complete_traces
-from mechloss_casadi.errors import DataError, SpecError
+from mechloss_casadi.errors import DataError, ModelError, SpecError
 from mechloss_casadi.smooth import WIDTHS
 
 #: a contact of the reference cam at a mid-flank load (SI): R, v_e, F_N, L, E′, μ, α
@@ -281,3 +281,74 @@ def test_bearing_component_has_one_ocvirk_unknown_per_sample_and_the_documented_
     shapes = {s.name: s.sym.shape for s in c.of_role("variable")}
     assert shapes == {"rod_v": (n, z), "main_v": (n, z + 1)}                # Eq 21 per sample and bearing
     assert sorted(e.name for e in c.equations) == ["main_ocvirk", "rod_ocvirk"]
+
+
+# ------------------------------------------------------------------ survivors of the third round (open list)
+@pytest.mark.parametrize(("ring", "key", "low", "high"), [
+    (TopRing, "tangential_force_N", 1.0, 1000.0), (OilRing, "tangential_force_N", 1.0, 1000.0),
+    (SecondRing, "diametral_force_N", 1.0, 3000.0), (TopRing, "height_mm", 0.5, 8.0)])
+def test_ring_plausible_ranges_are_inclusive_and_refuse_just_beyond(ring, key, low, high):
+    # the documented plausible ranges (docs/spec.md): both ends accepted, 1e-4 beyond refused by name
+    for x in (low, high):
+        ring.from_table({key: x})
+    for x in ((1 - 1e-4) * low, (1 + 1e-4) * high):
+        with pytest.raises(SpecError, match=f"{key} = .*not plausible"):
+            ring.from_table({key: x})
+
+
+def test_a_ring_force_below_one_newton_set_in_si_is_valid_eq_7():
+    # Ring's own check is force > 0 (the TOML plausible range is the reader's, not the ring's): Eq 7 at 0.5 N
+    ring = dataclasses.replace(TopRing.from_table({}), tangential_force=0.5)
+    assert ring.mounting_force == pytest.approx(math.pi, rel=1e-12)
+    with pytest.raises(SpecError, match="tangential_force_N"):
+        dataclasses.replace(ring, tangential_force=0.0)
+
+
+def test_coolant_affinity_power_is_eq_51_at_the_new_flow():
+    # a mechanical pump driven to V̇ on the same circuit: N = k₁V̇³/η [T18 Eqs 48–49, 51] from N_own at V̇_own
+    from mechloss_casadi.components.coolant_pump import affinity_power
+
+    pump = CoolantPump.from_table({})
+    own, flow = 1.5e-3, np.array([0.5e-3, 2.2e-3])                      # m³/s
+    hand = lambda q: pump.k1 * q**3 / pump.efficiency  # noqa: E731
+    np.testing.assert_allclose(affinity_power(hand(own), flow, own), hand(flow), rtol=1e-12)
+    x = ca.SX.sym("q")
+    assert float(ca.Function("f", [x], [affinity_power(hand(own), x, own)])(2.2e-3)) == pytest.approx(
+        hand(2.2e-3), rel=1e-12)
+
+
+@pytest.mark.parametrize(("mode", "key"), [("volume_control", "k1"), ("volume_control", "k2"),
+                                           ("conventional", "k1_conventional")])
+def test_fuel_pump_component_refuses_a_negative_constant_set_in_si(mode, key):
+    # the component's parameter bounds (>= 0) guard programmatic edits that bypass the TOML reader
+    pump = dataclasses.replace(FuelPump.from_table({"mode": mode}), **{key: -1e-8})
+    with pytest.raises(ModelError, match=f"fuel_pump.{key} = .*outside its bounds"):
+        fuel_pump_component(pump)
+
+
+@pytest.mark.parametrize("include_rod_rotation", [True, False])
+def test_bearing_component_rod_film_uses_the_speed_relative_to_the_rod_eye(include_rod_rotation):
+    # the component solved numerically vs Ocvirk's Eq 21 solved by brentq at ω_rel = ω + dφ/dt (docs/errata.md
+    # #10) written out: W = 8Fc²/(μ ω_rel D L³) = πε√(1 + (16/π² − 1)ε²)/(1 − ε²)², h_min = c(1 − ε)
+    from scipy.optimize import brentq
+
+    from mechloss_casadi.acausal import Component, System
+    from mechloss_casadi.components.bearings import Bearings, bearing_component
+
+    n, z, bore, mu, omega = 8, 1, 0.075, 0.01, 300.0
+    section = Bearings.from_table({"include_rod_rotation": include_rod_rotation})
+    src = Component("src")
+    f_rod, w_rod, f_main = src.input("Fr", (n, z)), src.input("wr", (n, z)), src.input("Fm", (n, z + 1))
+    comp = bearing_component(section, CycleGrid(n, 4), bore, mu, f_rod, w_rod, f_main)
+    fun = System("one", [src, comp]).to_function("one", solver="rootfinder", max_iter=50, tol=1e-14)
+    load = np.linspace(2e3, 3e4, n)[:, None]
+    rate = 0.3 * omega * np.cos(np.linspace(0.0, 2 * np.pi, n, endpoint=False))[:, None]   # dφ/dt, λ = 0.3
+    out = fun(src__Fr=load, src__wr=rate, src__Fm=np.hstack([load, load]), bearings__shaft__speed=omega)
+    g = section.resolved(bore, z).rod
+    speed = omega + rate.ravel() if include_rod_rotation else np.full(n, omega)
+    k = 16 / math.pi**2 - 1
+    eps = [brentq(lambda e, w=8 * F * g.clearance**2 / (mu * s * g.diameter * g.length**3):
+                  math.pi * e * math.sqrt(1 + k * e**2) / (1 - e**2) ** 2 - w, 1e-12, 1 - 1e-12, xtol=1e-15)
+           for F, s in zip(load.ravel(), speed, strict=True)]
+    np.testing.assert_allclose(np.asarray(out["bearings__rod_film"]).ravel(), g.clearance * (1 - np.array(eps)),
+                               rtol=1e-9)
