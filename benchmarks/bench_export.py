@@ -1,10 +1,11 @@
 """Exported C vs CasADi's virtual machine vs numpy: the six raw component powers of the whole-engine model.
 
-Baseline: the sub-models' own numpy functions on the same inputs (crank-angle vectors, explicit Newton for
-Ocvirk's eccentricity, the oil pump's closed form [T18 Eqs. 58/59] instead of the acausal oil circuit —
-hence the tolerance), as tests/test_model.py::test_every_component_equals_its_submodel_alone evaluates them.
-Candidates: ``cycle_losses`` in CasADi's VM, and the `codegen.export_c` library compiled with gcc -O1 and
--O2, called through ctypes (the checked C API).
+Baseline: the formulas written out in plain numpy (`benchmarks.plain_numpy.raw_powers`: vectorised over
+points, angles and cylinders; the oil pump by its closed form [T18 Eqs. 58/59] instead of the acausal oil
+circuit — hence its tolerance). Candidates: the sub-models' own numpy functions (`numpy_raw`, as
+tests/test_model.py::test_every_component_equals_its_submodel_alone evaluates them), ``cycle_losses`` in
+CasADi's VM, and the `codegen.export_c` library compiled with gcc -O1 and -O2, called through ctypes (the
+checked C API).
 Set ``MECHLOSS_BENCH_SAMPLES`` to change the grid (default 720); the export and both builds take minutes.
 """
 
@@ -20,6 +21,7 @@ import numpy as np
 
 from benchmarks import Case
 from benchmarks.bench_friction import lazy
+from benchmarks.plain_numpy import RTOL, engine_tables, raw_powers
 from mechloss_casadi import COMPONENTS, EngineLossModel, ModelOptions, load_engine
 from mechloss_casadi.codegen import CompiledModel, build_shared, export_c
 from mechloss_casadi.components import bearings as brg
@@ -33,9 +35,6 @@ from mechloss_casadi.model import POINT_INPUTS
 from mechloss_casadi.points import reference_map
 
 N = int(os.environ.get("MECHLOSS_BENCH_SAMPLES", "720"))
-#: per component (COMPONENTS order): the explicit sub-models agree to rounding; the oil pump's closed form
-#: differs from the acausal circuit (smooth relief valve) by up to 5e-3 of its power (tests/test_model.py)
-RTOL_PER_COMPONENT = (1e-9, 1e-9, 1e-9, 1e-9, 5e-3, 1e-9)
 #: gcc optimisation levels of the compiled candidates
 OPTS = ("-O1", "-O2")
 
@@ -122,10 +121,16 @@ def _prepared(notes: list[str], map_notes: list[str]) -> dict:
               f"components: {', '.join(COMPONENTS)}; divide the per-point time by {n_ops:,} ops for ns/op"]
     map_notes.append("same libraries as the single-point case; casadi.external cannot load the export "
                      "(generated with casadi_int = int, CasADi's loader expects 64-bit casadi_int)")
+    tables = engine_tables(spec, model.grid)
+    inputs = [points[k].to_numpy(float) for k in ("speed", "T_oil", "p_rail", "fuel")]
+    inputs[2] = np.nan_to_num(inputs[2], nan=0.0)
+    at = [x[i0:i0 + 1] for x in inputs], [traces[k][i0:i0 + 1] for k in ("p_cyl", "p_v2", "p_v3")]
     run = {
-        "one:baseline": lambda: numpy_raw(spec, model.grid, points.iloc[i0], *one[1:]),
+        "one:baseline": lambda: raw_powers(tables, *at[0], *at[1])[:, 0],
+        "map:baseline": lambda: raw_powers(tables, *inputs, *(traces[k] for k in ("p_cyl", "p_v2", "p_v3"))),
+        "one:package": lambda: numpy_raw(spec, model.grid, points.iloc[i0], *one[1:]),
         "one:vm": lambda: np.asarray(vm(*one, factors)[0]).ravel(),
-        "map:baseline": lambda: np.stack([numpy_raw(spec, model.grid, points.iloc[i], *per_point[i][1:])
+        "map:package": lambda: np.stack([numpy_raw(spec, model.grid, points.iloc[i], *per_point[i][1:])
                                           for i in range(m)]).T,
         "map:vm": lambda: np.asarray(vm_map(*wide)[0]),
     }
@@ -139,22 +144,25 @@ def _prepared(notes: list[str], map_notes: list[str]) -> dict:
 def cases() -> list[Case]:
     notes: list[str] = []
     map_notes: list[str] = []
-    keys = ["one:baseline", "one:vm", "map:baseline", "map:vm", *(f"{w}:{o}" for w in ("one", "map") for o in OPTS)]
+    keys = ["one:baseline", "one:package", "one:vm", "map:baseline", "map:package", "map:vm",
+            *(f"{w}:{o}" for w in ("one", "map") for o in OPTS)]
     run = lazy(lambda: _prepared(notes, map_notes), keys)
     single = Case(
         name=f"export_one_point_{N}",
         description=f"raw component powers of one operating point (n2000_l50), {N} samples x 4 cylinders",
-        baseline_name="numpy sub-model functions",
+        baseline_name="plain numpy formulas",
         baseline=run["one:baseline"],
-        candidates={"CasADi VM (MX Function call)": run["one:vm"],
+        candidates={"mechloss numpy sub-model functions": run["one:package"],
+                    "CasADi VM (MX Function call)": run["one:vm"],
                     **{f"compiled C {opt} (ctypes, checked API)": run[f"one:{opt}"] for opt in OPTS}},
-        rtol=RTOL_PER_COMPONENT, notes=notes)
+        rtol=RTOL, notes=notes)
     whole = Case(
         name="export_map_28_points_" + str(N),
         description="raw component powers of the 28 reference-map points (one output per component)",
-        baseline_name="numpy sub-model functions, loop over points",
+        baseline_name="plain numpy formulas, all points at once",
         baseline=run["map:baseline"],
-        candidates={"CasADi VM map thread(2)": run["map:vm"],
+        candidates={"mechloss numpy sub-model functions, loop over points": run["map:package"],
+                    "CasADi VM map thread(2)": run["map:vm"],
                     **{f"compiled C {opt}, ctypes loop (serial)": run[f"map:{opt}"] for opt in OPTS}},
-        rtol=RTOL_PER_COMPONENT, notes=map_notes)
+        rtol=RTOL, notes=map_notes)
     return [single, whole]

@@ -4,11 +4,12 @@ Points from `reference_map(load_engine("tormos2018"))`; synthetic cylinder press
 inter-ring traces precomputed once with `EngineLossModel.complete_traces` (outside the timing). Result:
 the raw powers [W] of piston pack, bearings, valve train, coolant pump and fuel pump at every point.
 
-Baseline: the package's numpy sub-model functions looped over the points (as in
-`tests/test_model.py::test_every_component_equals_its_submodel_alone`: unrolled-Newton Ocvirk,
-vectorised over angles and cylinders). Candidates: `cycle_losses` mapped over the 28 points
-(`Function.map` serial and `model.mapped(28)` = "thread" with 2 threads), plain calls (numpy → DM → numpy
-conversion of every input and output) and through `Function.buffer` (numpy memory bound once).
+Baseline: the formulas written out in plain numpy, vectorised over points × angles × cylinders at once
+(`benchmarks.plain_numpy`, `plain_baseline`; point-independent engine data tabulated once, outside the
+timing). Candidates: the package's numpy sub-model functions looped over the points (as in
+`tests/test_model.py::test_every_component_equals_its_submodel_alone`), `cycle_losses` mapped over the 28
+points (`Function.map` serial and `model.mapped(28)` = "thread" with 2 threads), plain calls (numpy → DM →
+numpy conversion of every input and output) and through `Function.buffer` (numpy memory bound once).
 
 The oil pump is not compared: the model solves the acausal oil circuit (smooth relief valve), whose numpy
 counterpart is the closed form of [T18 Eqs. 58–59] (agrees to 5e-3 only, by design of the smooth valve).
@@ -25,6 +26,7 @@ import numpy as np
 from benchmarks import Case
 from benchmarks.bench_friction import function_args, lazy, package_friction, point_inputs, reference_model
 from benchmarks.bench_mechanism import Buffered
+from benchmarks.plain_numpy import RTOL, engine_tables, raw_powers
 from mechloss_casadi import COMPONENTS
 from mechloss_casadi.components.coolant_pump import coolant_pump_power
 from mechloss_casadi.components.fuel_pump import fuel_pump_power
@@ -44,6 +46,14 @@ def numpy_loop(model, points, traces) -> np.ndarray:
         out[:, i] = (*friction, coolant_pump_power(omega, spec.coolant_pump),
                      fuel_pump_power(omega, p_rail, fuel, spec.fuel_pump))
     return out
+
+
+def plain_baseline(model, points, traces) -> Callable[[], np.ndarray]:
+    """The fair baseline: (5, m) raw powers of `COMPARED` from `plain_numpy.raw_powers` (tables built here)."""
+    tables = engine_tables(model.spec, model.grid)
+    inputs = [points[k].to_numpy(float) for k in ("speed", "T_oil", "p_rail", "fuel")]
+    inputs[2] = np.nan_to_num(inputs[2], nan=0.0)
+    return lambda: raw_powers(tables, *inputs, *(traces[k] for k in ("p_cyl", "p_v2", "p_v3")))[ROWS]
 
 
 def _prepare(notes: list[str]) -> dict[str, Callable[[], Any]]:
@@ -69,25 +79,27 @@ def _prepare(notes: list[str]) -> dict[str, Callable[[], Any]]:
 
     notes.insert(0, f"EngineLossModel build (720 samples) {t_build:.2f} s, once per engine (not a ratio); "
                     f"traces of the {m} points (synthetic p_cyl + blow-by labyrinth) {t_traces:.2f} s, precomputed")
-    return {"baseline": lambda: numpy_loop(model, points, traces), "serial": plain(serial),
+    return {"baseline": plain_baseline(model, points, traces), "loop": lambda: numpy_loop(model, points, traces),
+            "serial": plain(serial),
             "serial_buffer": buffered(serial), "thread": plain(threads), "thread_buffer": buffered(threads)}
 
 
 def map_case() -> Case:
     notes = ["the oil pump (implicit circuit in the model, closed form in numpy) is left out of the comparison"]
-    run = lazy(lambda: _prepare(notes), ["baseline", "serial", "serial_buffer", "thread", "thread_buffer"])
+    run = lazy(lambda: _prepare(notes), ["baseline", "loop", "serial", "serial_buffer", "thread", "thread_buffer"])
     return Case(
         name=f"map_{MAP_POINTS}_points_4cyl_720",
         description=f"raw powers of {', '.join(COMPARED)} at the {MAP_POINTS} reference map points",
-        baseline_name="mechloss numpy sub-models, loop over points",
+        baseline_name="plain numpy formulas, all points at once",
         baseline=run["baseline"],
         candidates={
+            "mechloss numpy sub-models, loop over points": run["loop"],
             "cycle_losses map serial": run["serial"],
             "cycle_losses map serial, buffer": run["serial_buffer"],
             "cycle_losses map thread(2) (model.mapped)": run["thread"],
             "cycle_losses map thread(2), buffer": run["thread_buffer"],
         },
-        rtol=1e-9,
+        rtol=tuple(RTOL[COMPONENTS.index(c)] for c in COMPARED),
         notes=notes,
     )
 

@@ -1,7 +1,7 @@
 """A fresh set of hand-written single-line bugs, each applied alone to a copy of the package, run against the
 module's own test files: which test (if any) catches it.
 
-    python tools/hand_mutations.py [--workdir DIR]
+    python tools/hand_mutations.py [--set first|second|all] [--workdir DIR]
 
 The set differs from the bugs of issue 17 and from the CI sample (tests/test_mutation_sample.py). Each row:
 file, original text (must occur once), mutated text, the test files run (the module's targeted subset).
@@ -27,8 +27,10 @@ ENGINE = ["tests/test_kinematics.py", "tests/test_dynamics.py", "tests/test_pres
           "tests/test_independent_traces.py"]
 CALIB = ["tests/test_calibration.py", "tests/test_independent_calibration.py"]
 MODEL = ["tests/test_model.py"]
+PUMPS = ["tests/test_pumps.py", "tests/test_auxiliaries.py"]
 
-MUTATIONS: list[tuple[str, str, str, list[str]]] = [
+#: first set (2026-12-15, 37 bugs)
+FIRST: list[tuple[str, str, str, list[str]]] = [
     # tribology
     ("tribology.py", "return 2.0 / ((1.0 - nu1**2) / E1", "return 1.0 / ((1.0 - nu1**2) / E1", TRIBO),
     ("tribology.py", "xp.power(W, -0.13)", "xp.power(W, 0.13)", TRIBO),
@@ -90,6 +92,67 @@ MUTATIONS: list[tuple[str, str, str, list[str]]] = [
      "cycles_per_s = point[\"speed\"] / (2.0 * math.pi) / geom.strokes", MODEL),
 ]
 
+#: second, fresh set (issue 17 "checked by", third round): none of them in the first set, the issue or the CI sample
+SECOND: list[tuple[str, str, str, list[str]]] = [
+    # physics
+    ("tribology.py", "return mu * v_e / (E_eff * R), alpha_pv * E_eff, F_N / (E_eff * R * L)",
+     "return mu * v_e / (E_eff * R), alpha_pv * E_eff, F_N / (E_eff * R)", TRIBO),
+    ("tribology.py", "xp.power(W, 0.0126) * R * L", "xp.power(W, -0.0126) * R * L", TRIBO),
+    ("components/bearings.py", "xp.sqrt(math.pi**2 * s**2 + 16.0 * eps**2)",
+     "xp.sqrt(math.pi**2 * s**2 + 4.0 * eps**2)",
+     BEAR),
+    ("components/piston.py", "mixed = c.f0 + (c.f_cr - c.f0) * low / c.S_cr",
+     "mixed = c.f0 + (c.f0 - c.f_cr) * low / c.S_cr",
+     PISTON),
+    ("components/piston.py", "S = duty_parameter(mu, v, normal / (math.pi * bore), w)",
+     "S = duty_parameter(mu, v, normal / bore, w)", PISTON),
+    ("components/valvetrain.py", "vt.spring_rate * lift + vt.moving_mass * d2lift * omega_c**2",
+     "vt.spring_rate * lift - vt.moving_mass * d2lift * omega_c**2", VALVE),
+    ("components/oil_pump.py", "reg_pow(v_lpm, 2.0 - k3, WIDTHS.volume_flow / LPM)",
+     "reg_pow(v_lpm, 2.0 + k3, WIDTHS.volume_flow / LPM)", PUMPS),
+    ("components/coolant_pump.py", "return self.circuit_dp / self.circuit_flow**2",
+     "return self.circuit_dp / self.circuit_flow", PUMPS),
+    ("components/fuel_pump.py", "return flow * p_rail / efficiency", "return flow * p_rail * efficiency", PUMPS),
+    ("engine/kinematics.py", "rod_angular_velocity=omega * terms[\"dphi\"]", "rod_angular_velocity=terms[\"dphi\"]",
+     ENGINE),
+    ("engine/dynamics.py", "    side = piston * t[\"tan_phi\"]\n", "    side = piston * t[\"sec_phi\"]\n", ENGINE),
+    ("engine/dynamics.py", "split[idx, idx] = split[idx, idx + 1] = 0.5", "split[idx, idx] = split[idx, idx + 1] = 1.0",
+     ENGINE),
+    ("engine/blowby.py", "r_crit = (2.0 / (gamma + 1.0)) ** (gamma / (gamma - 1.0))",
+     "r_crit = (2.0 / (gamma + 1.0)) ** (gamma / (gamma + 1.0))", ENGINE),
+    # trace building (synthetic pressure, inter-ring traces)
+    ("engine/pressure.py", "return 1.0 - np.exp(-WIEBE_A * z ** (shape + 1.0))",
+     "return 1.0 - np.exp(-WIEBE_A * z ** shape)", ENGINE),
+    ("engine/pressure.py", "speed_factor = (speed / c.reference_speed) ** c.duration_speed_exponent",
+     "speed_factor = (c.reference_speed / speed) ** c.duration_speed_exponent", ENGINE),
+    ("engine/pressure.py", "* x_b * min(fuel_mass / c.reference_fuel, 1.0)",
+     "* x_b * max(fuel_mass / c.reference_fuel, 1.0)",
+     ENGINE),
+    ("engine/pressure.py", "np.cumsum(n_mid * np.diff(lnV))", "np.cumsum((n_mid - 1.0) * np.diff(lnV))", ENGINE),
+    ("engine/traces.py", "boost = boost_for_load(spec.full_load, points[\"speed\"].to_numpy(),",
+     "boost = boost_for_load(spec.full_load, points[\"speed\"].to_numpy() * 30 / math.pi,", ENGINE),
+    ("engine/traces.py", "columns = np.moveaxis(p_cyl, 0, 1).reshape(n, m * z)", "columns = p_cyl.reshape(n, m * z)",
+     ENGINE),
+    ("engine/traces.py", "rail = float(p_rail) if spec.fuel_pump.has_rail else None", "rail = None", ENGINE),
+    # model assembly
+    ("model.py", "n_a = ca.sum1(power[len(FRICTION):])", "n_a = ca.sum1(power[len(FRICTION) + 1:])", MODEL),
+    ("model.py", "fmep = power / (self._outside(geom.displacement, params) * cycles_per_s)",
+     "fmep = power / self._outside(geom.displacement, params)", MODEL),
+    # calibration
+    ("calibration.py", "j_theta = sol[\"J_x\"] / problem.nominal[None, :]",
+     "j_theta = sol[\"J_x\"] * problem.nominal[None, :]",
+     CALIB),
+    ("calibration.py", "std = np.sqrt(np.clip(np.diag(cov), 0.0, None))",
+     "std = np.clip(np.diag(cov), 0.0, None)", CALIB),
+    ("calibration.py", "modelled = y + r * problem.sigma", "modelled = y + r", CALIB),
+    ("calibration.py", "ss_tot = float(np.sum((y - y.mean()) ** 2))", "ss_tot = float(np.sum(y ** 2))", CALIB),
+    ("calibration.py", "range(len(FRICTION), len(COMPONENTS))", "range(len(FRICTION) + 1, len(COMPONENTS))", CALIB),
+    ("calibration.py", "raw[:, 0] * speed, raw[:, 1], raw[:, 2]])   # ∂ŷ/∂θ",
+     "raw[:, 1] * speed, raw[:, 1], raw[:, 2]])   # ∂ŷ/∂θ",
+     CALIB),
+]
+SETS = {"first": FIRST, "second": SECOND}
+
 
 def _sandbox(root: Path) -> None:
     shutil.rmtree(root, ignore_errors=True)
@@ -99,10 +162,10 @@ def _sandbox(root: Path) -> None:
     shutil.copy(ROOT / "pyproject.toml", root / "pyproject.toml")
 
 
-def run(workdir: Path) -> int:
+def run(workdir: Path, mutations: list[tuple[str, str, str, list[str]]]) -> int:
     _sandbox(workdir)
     caught = 0
-    for k, (path, original, mutated, tests) in enumerate(MUTATIONS, 1):
+    for k, (path, original, mutated, tests) in enumerate(mutations, 1):
         source = workdir / "mechloss_casadi" / path
         text = source.read_text()
         if text.count(original) != 1:
@@ -119,14 +182,16 @@ def run(workdir: Path) -> int:
             "SURVIVED" if out.returncode == 0 else f"ERROR rc={out.returncode}")
         caught += verdict.startswith("CAUGHT")
         print(f"{k:2d} {path}: {mutated.strip()[:70]!r} -> {verdict}", flush=True)
-    print(f"caught {caught} of {len(MUTATIONS)}")
+    print(f"caught {caught} of {len(mutations)}")
     return 0
 
 
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--workdir", type=Path, default=Path("/tmp/mechloss_hand_mutations"))
-    return run(ap.parse_args().workdir)
+    ap.add_argument("--set", choices=[*SETS, "all"], default="all", help="which set of bugs (default: all)")
+    args = ap.parse_args()
+    return run(args.workdir, FIRST + SECOND if args.set == "all" else SETS[args.set])
 
 
 if __name__ == "__main__":
