@@ -174,3 +174,31 @@ def test_long_maps_are_evaluated_in_chunks_with_identical_numbers():
     chunked = model.evaluate(points, factors=factors, chunk_size=2, progress=lines.append)
     pd.testing.assert_frame_equal(chunked, whole)
     assert lines == ["evaluated 2/5 points", "evaluated 4/5 points", "evaluated 5/5 points"]
+
+
+def test_active_components_follow_the_engine_files():
+    # the data files state them: lombardini15ld500 air-cooled ([coolant_pump] mode = "none") with a flywheel fan
+    # and alternator; tormos2018 with [T18]'s six components and no auxiliaries
+    from mechloss_casadi.model import active_components
+
+    assert active_components(load_engine("tormos2018")) == COMPONENTS[:6]
+    assert active_components(load_engine("lombardini15ld500")) == (
+        "piston", "bearings", "valvetrain", "oil_pump", "fuel_pump", "cooling_fan", "alternator")
+
+
+def test_given_traces_reach_every_chunk_and_the_table_starts_with_the_points(case, model):
+    points, traces, factors, res = case
+    assert list(res.columns[:len(points.columns)]) == list(points.columns)      # no stray index column
+    given = {k: 1.05 * v for k, v in traces.items()}
+    out = model.evaluate(points, given, factors, chunk_size=3)
+    np.testing.assert_allclose(out["p_max"], given["p_cyl"].max(axis=(1, 2)), rtol=1e-15)   # the given traces
+
+
+def test_fuel_share_is_empty_exactly_at_motoring_points(case, model):
+    points, traces, factors, _ = case
+    two = points.iloc[:2].copy()
+    two.loc[1, "fuel"] = 0.0                                                     # a motored point
+    out = model.evaluate(two, {k: v[:2] for k, v in traces.items()}, factors)
+    share = out["piston_fuel_share"]
+    assert share.isna().tolist() == [False, True]
+    assert float(share.iloc[0]) == pytest.approx(out["piston"].iloc[0] / (two["fuel"].iloc[0] * 42.5e6), rel=1e-12)
