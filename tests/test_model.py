@@ -202,3 +202,33 @@ def test_fuel_share_is_empty_exactly_at_motoring_points(case, model):
     share = out["piston_fuel_share"]
     assert share.isna().tolist() == [False, True]
     assert float(share.iloc[0]) == pytest.approx(out["piston"].iloc[0] / (two["fuel"].iloc[0] * 42.5e6), rel=1e-12)
+
+
+def test_symbolic_factors_give_the_numeric_evaluation(case, model):
+    # the optimiser's and calibration's path: factors as one CasADi vector, repeated to one column per point
+    points, traces, factors, res = case
+    k = ca.MX.sym("k", len(factors))
+    args, _ = model.arguments(points, traces, k)
+    assert args["factors"].shape == (len(factors), len(points))
+    total = ca.Function("total", [k], [model.mapped(len(points))(**args)["N_total"]])
+    np.testing.assert_allclose(np.asarray(total(factors)).ravel(), res["N_total"], rtol=1e-12)
+
+
+def test_coolant_flow_left_empty_is_the_pumps_own_delivery(model, spec):
+    # [T18 Eq. 50] V̇ = k₂·n by hand where the points leave it NaN; a given flow is kept
+    points = reference_map(spec).iloc[:3].reset_index(drop=True)
+    points.loc[1, "coolant_flow"] = 2.5e-3
+    own = spec.coolant_pump.k2 * points["speed"].to_numpy()
+    np.testing.assert_allclose(model.coolant_flow(points), [own[0], 2.5e-3, own[2]], rtol=1e-15)
+
+
+def test_an_engine_without_rail_or_coolant_evaluates_with_those_inputs_empty():
+    # lombardini15ld500: air-cooled, jerk pump (no rail); its points leave T_coolant and p_rail NaN
+    spec = load_engine("lombardini15ld500")
+    model = EngineLossModel(spec, ModelOptions(n_samples=N))
+    points = reference_map(spec).iloc[:2]
+    assert points[["T_coolant", "p_rail"]].isna().all().all()
+    out = model.evaluate(points)
+    assert np.isfinite(out["N_total"]).all() and (out["coolant_pump"] == 0.0).all()
+    args, _ = model.arguments(points)
+    assert np.isfinite(args["p_rail"]).all() and np.isfinite(args["T_coolant"]).all()
