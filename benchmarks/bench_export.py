@@ -35,6 +35,8 @@ from mechloss_casadi.model import POINT_INPUTS
 from mechloss_casadi.points import reference_map
 
 N = int(os.environ.get("MECHLOSS_BENCH_SAMPLES", "720"))
+#: compared rows: [T18]'s six components (the auxiliaries after them are 0 W on the reference engine)
+T18 = 6
 #: gcc optimisation levels of the compiled candidates
 OPTS = ("-O1", "-O2")
 
@@ -129,14 +131,14 @@ def _prepared(notes: list[str], map_notes: list[str]) -> dict:
         "one:baseline": lambda: raw_powers(tables, *at[0], *at[1])[:, 0],
         "map:baseline": lambda: raw_powers(tables, *inputs, *(traces[k] for k in ("p_cyl", "p_v2", "p_v3"))),
         "one:package": lambda: numpy_raw(spec, model.grid, points.iloc[i0], *one[1:]),
-        "one:vm": lambda: np.asarray(vm(*one, factors)[0]).ravel(),
+        "one:vm": lambda: np.asarray(vm(*one, factors)[0]).ravel()[:T18],
         "map:package": lambda: np.stack([numpy_raw(spec, model.grid, points.iloc[i], *per_point[i][1:])
                                           for i in range(m)]).T,
-        "map:vm": lambda: np.asarray(vm_map(*wide)[0]),
+        "map:vm": lambda: np.asarray(vm_map(*wide)[0])[:T18],
     }
     for opt in OPTS:
-        run[f"one:{opt}"] = lambda opt=opt: compiled[opt].evaluate(*one)["raw"][:, 0]
-        run[f"map:{opt}"] = lambda opt=opt: np.stack([compiled[opt].evaluate(*args)["raw"][:, 0]
+        run[f"one:{opt}"] = lambda opt=opt: compiled[opt].evaluate(*one)["raw"][:T18, 0]
+        run[f"map:{opt}"] = lambda opt=opt: np.stack([compiled[opt].evaluate(*args)["raw"][:T18, 0]
                                                       for args in per_point]).T
     return run
 
