@@ -16,7 +16,7 @@ pumps [T18 Eqs 48–64].
 Regularisations are the model's documented ones written out (|F| = √(F_x² + F_y² + 1 N²), |v| = √(v² + w²) −
 w, the smooth max/min of the Stribeck curve and the film shear, the cam load gate), so the outputs agree to
 rounding except the valve train (F₅/₂ by another method, ~1e-8) and the oil pump (closed form against the
-model's smooth relief valve, 5e-3). Only the options of the reference engine are written out; others are
+model's smooth relief valve, 1.5e-2, see `RTOL`). Only the options of the reference engine are written out; others are
 refused by name (`engine_tables`).
 """
 
@@ -34,8 +34,11 @@ from mechloss_casadi.components.valvetrain import contact_geometry, open_weight
 P_MECH, W_FORCE = 1e5, 1.0
 W_SPEED, W_PRESSURE = 1e-3, 1e3          # m/s, Pa (the model's smoothing widths)
 W_MIN = 1e-12                            # Ocvirk load-number floor of the model
-#: relative tolerance per output (piston, bearings, valve train, coolant, oil, fuel pump)
-RTOL = (1e-9, 1e-9, 1e-7, 1e-9, 5e-3, 1e-9)
+#: relative tolerance per output (piston, bearings, valve train, coolant, oil, fuel pump). Oil pump: the model's
+#: smooth relief valve passes flow around its cracking pressure, so at map points whose closed-form Δp sits at
+#: or just below Δp_max (n2500_l25, n3000_l100) its power is up to 1.3 % below the closed form's sharp min
+#: (9.5e-3 of the largest oil-pump power over the 28 points)
+RTOL = (1e-9, 1e-9, 1e-7, 1e-9, 1.5e-2, 1e-9)
 #: λ table of F₅/₂: 0 … LAM_MAX in steps LAM_STEP (linear interpolation of log F: error ≈ h²/8·|(log F)''|)
 LAM_MAX, LAM_STEP = 12.0, 2.5e-4
 
