@@ -12,7 +12,7 @@ points (`Function.map` serial and `model.mapped(28)` = "thread" with 2 threads),
 numpy conversion of every input and output) and through `Function.buffer` (numpy memory bound once).
 
 The oil pump is not compared: the model solves the acausal oil circuit (smooth relief valve), whose numpy
-counterpart is the closed form of [T18 Eqs. 58–59] (up to 1.3 % apart at the relief point, by design of the smooth valve).
+counterpart is the closed form of [T18 Eqs. 58–59] (up to 1.3 % apart at the relief point: smooth valve).
 """
 
 from __future__ import annotations

@@ -232,3 +232,33 @@ def test_an_engine_without_rail_or_coolant_evaluates_with_those_inputs_empty():
     assert np.isfinite(out["N_total"]).all() and (out["coolant_pump"] == 0.0).all()
     args, _ = model.arguments(points)
     assert np.isfinite(args["p_rail"]).all() and np.isfinite(args["T_coolant"]).all()
+
+
+def _called_classes(f: ca.Function) -> set[str]:
+    """CasADi classes of the non-graph Functions a Function calls (recursively)."""
+    if not f.is_a("MXFunction"):
+        return {f.class_name()}
+    return set().union(*(_called_classes(f.instruction_MX(k).which_function()) for k in range(f.n_instructions())
+                         if f.instruction_id(k) == ca.OP_CALL))
+
+
+def test_solver_option_chooses_the_rootfinder_or_the_unrolled_newton(spec):
+    # ModelOptions: "fast_newton" = CasADi's FastNewton rootfinder, "unrolled" = Newton steps in the graph
+    assert _called_classes(EngineLossModel(spec, ModelOptions(n_samples=36)).function) == {"FastNewton"}
+    assert _called_classes(EngineLossModel(spec, ModelOptions(n_samples=36, solver="unrolled")).function) == set()
+
+
+def test_electric_coolant_pump_takes_the_points_flow_eqs_48_49(case, spec):
+    # electric pump: N_cool = k₁V̇³/η at the given flow [T18 Eqs 48–49], whatever the engine speed
+    import dataclasses
+
+    from mechloss_casadi.components.coolant_pump import CoolantPump
+
+    electric = dataclasses.replace(spec, coolant_pump=CoolantPump.from_table({"mode": "electric"}))
+    model = EngineLossModel(electric, ModelOptions(n_samples=N))
+    points, traces, factors, _ = case
+    points = points.assign(coolant_flow=[0.5e-3, 1.0e-3, 1.5e-3, 2.0e-3])
+    out = model.evaluate(points, traces, factors)
+    pump = electric.coolant_pump
+    np.testing.assert_allclose(out["coolant_pump_raw"], pump.k1 * points["coolant_flow"] ** 3 / pump.efficiency,
+                               rtol=1e-12)
