@@ -352,3 +352,44 @@ def test_bearing_component_rod_film_uses_the_speed_relative_to_the_rod_eye(inclu
            for F, s in zip(load.ravel(), speed, strict=True)]
     np.testing.assert_allclose(np.asarray(out["bearings__rod_film"]).ravel(), g.clearance * (1 - np.array(eps)),
                                rtol=1e-9)
+
+
+def test_lift_table_end_mismatch_is_judged_by_the_sections_own_tolerance():
+    # lift_table_tolerance_pct: a table whose last lift misses the first by 0.6 % of the peak passes the
+    # default 1 % and is refused at 0.5 %
+    vt = ValveTrain.from_table({})
+    angle = np.linspace(0.0, 360.0, 721)
+    h = 1e3 * vt.lift_law("intake")(np.radians(angle))[0]
+    h[-1] = h[0] + 0.006 * h.max()
+    table = {"intake_lift_table_cam_deg": list(angle), "intake_lift_table_mm": list(h)}
+    ValveTrain.from_table(table)
+    with pytest.raises(SpecError, match="not periodic"):
+        ValveTrain.from_table({**table, "lift_table_tolerance_pct": 0.5})
+
+
+def test_valvetrain_total_is_eq_47_of_its_contact_traces():
+    # N_fr,valv = (N_IV Σ_k ⟨P_int,k⟩ + N_EV Σ_k ⟨P_exh,k⟩)/z [T18 Eq. 47] from the per-contact cycle means
+    vt, grid = ValveTrain.from_table({}), CycleGrid(360)
+    firing = grid.firing_angles((1, 3, 4, 2))
+    p = 1e5 + 4e6 * np.exp(-((grid.alpha[:, None] - firing[None, :] + np.pi) % (4 * np.pi) - np.pi) ** 2)
+    total, traces = valvetrain_power(vt, grid.alpha, 300.0, 0.01, 1.6e-8, p, grid, firing)
+    by_hand = (vt.n_intake_valves * np.sum(traces.intake.mean_power)
+               + vt.n_exhaust_valves * np.sum(traces.exhaust.mean_power)) / 4
+    assert traces.total_power == pytest.approx(by_hand, rel=1e-12) and total == pytest.approx(by_hand, rel=1e-12)
+
+
+def test_valvetrain_component_power_equals_the_function_on_numbers():
+    # the acausal component (symbolic μ, p_cyl, speed) evaluated at numbers = valvetrain_power on the numbers
+    from mechloss_casadi.acausal import Component, System
+    from mechloss_casadi.components.valvetrain import valvetrain_component
+
+    vt, grid = ValveTrain.from_table({}), CycleGrid(180)
+    firing = grid.firing_angles((1, 3, 4, 2))
+    src = Component("src")
+    mu, p_sym = src.input("mu"), src.input("p", (180, 4))
+    comp = valvetrain_component(vt, grid, mu, 1.6e-8, p_sym, firing)
+    fun = System("one", [src, comp]).to_function("one")
+    p = 1e5 + 4e6 * np.exp(-((grid.alpha[:, None] - firing[None, :] + np.pi) % (4 * np.pi) - np.pi) ** 2)
+    out = fun(src__mu=0.01, src__p=p, valvetrain__shaft__speed=300.0)
+    expected, _ = valvetrain_power(vt, grid.alpha, 300.0, 0.01, 1.6e-8, p, grid, firing)
+    assert float(out["valvetrain__power"]) == pytest.approx(expected, rel=1e-12)
