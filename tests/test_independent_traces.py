@@ -152,3 +152,39 @@ def test_each_ring_is_loaded_by_its_own_pressure_difference(spec):
                                  np.full(n, p3), np.zeros(n), pcc)
     np.testing.assert_allclose(np.asarray(drained.rings["oil"].normal_force).ravel(), 2 * math.pi * 30.0,
                                rtol=1e-12)
+
+
+def test_synthetic_trace_starts_compression_at_the_full_load_boost_of_its_speed(points):
+    # p(IVC) = p_amb + (p_fl(n) − p_amb)·load^1.5, p_fl interpolated by hand in the [full_load] table of
+    # tormos2018.toml (boost_bar over speeds_rpm), p_amb = 101325 Pa; IVC at −150 °CA = engine angle 570°
+    from mechloss_casadi.cycle import CycleGrid
+    from mechloss_casadi.engine.traces import synthetic_traces
+
+    speeds = [1000.0, 1500.0, 1750.0, 2000.0, 2500.0, 3000.0, 3600.0, 4000.0]
+    boost = [1.35, 1.95, 2.25, 2.26, 2.28, 2.3, 2.21, 2.15]
+    grid = CycleGrid(720)
+    p = synthetic_traces(SPEC, grid, points)["p_cyl"]
+    n_rpm = points["speed"].to_numpy() * 30 / math.pi
+    p_fl = 1e5 * np.interp(n_rpm, speeds, boost)
+    expected = 101325.0 + (p_fl - 101325.0) * points["load"].to_numpy() ** 1.5
+    np.testing.assert_allclose(p[:, 570, 0], expected, rtol=1e-6)
+
+
+def test_synthetic_trace_burns_with_the_points_own_rail_pressure(points):
+    # the rail pressure shortens the diffusion burn [(p_ref/p_rail)^0.25, engine.pressure]: two copies of a point
+    # that differ only in p_rail get cylinder 1's generator trace at their own rail pressure, and differ
+    from mechloss_casadi.cycle import CycleGrid
+    from mechloss_casadi.engine.pressure import synthetic_trace
+    from mechloss_casadi.engine.traces import synthetic_traces
+
+    grid = CycleGrid(720)
+    two = points.iloc[[1, 1]].reset_index(drop=True)
+    two["p_rail"] = [800e5, 1800e5]
+    p = synthetic_traces(SPEC, grid, two)["p_cyl"][:, :, 0]
+    g, omega = SPEC.geometry, float(two["speed"].iloc[0])
+    fuel_per_cycle = float(two["fuel"].iloc[0]) / (g.cylinders * omega / (4 * math.pi))   # 4-stroke
+    boost = p[0, 570]                                        # at IVC (checked against the full-load table above)
+    for row, rail in enumerate((800e5, 1800e5)):
+        ref = synthetic_trace(g, grid.alpha, omega, fuel_per_cycle, boost, SPEC.combustion, rail)
+        np.testing.assert_allclose(p[row], ref, rtol=1e-9)
+    assert p[1].max() > 1.01 * p[0].max()

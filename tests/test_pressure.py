@@ -184,3 +184,22 @@ def test_combustion_section():
         P.CombustionModel.from_table({"start_of_combustion_degCA": -170.0, "ivc_degCA": -150.0})
     with pytest.raises(SpecError, match="premixed_fraction"):
         P.CombustionModel.from_table({"premixed_fraction": 1.5})
+
+
+@pytest.mark.parametrize("speed_rpm", [1000.0, 3000.0])
+def test_burned_fraction_is_the_double_wiebe_written_out(speed_rpm):
+    # x_b = β W(φ; soc, Δ_p, m_p) + (1 − β) W(φ; soc + δ, Δ_d, m_d), W = 1 − exp(−6.908 z^(m+1)), z = (φ − φ0)/Δ
+    # (Heywood 1988 §9.2.1; Miyamoto et al. 1985), Δ_p = Δ_p,ref (n/n_ref)^0.3, Δ_d = Δ_d,ref (n/n_ref)^0.3
+    # (m_f/m_ref)^0.5 — the documented defaults (premixed 12 %, 8 °CA, m 2; diffusion +2 °CA, 50 °CA, m 0.9)
+    fuel, deg = 30e-6, math.radians(1.0)
+    speed = (speed_rpm / 2000.0) ** 0.3
+    d_p, d_d = 8 * deg * speed, 50 * deg * speed * (30.0 / 50.0) ** 0.5
+    soc = -4 * deg
+
+    def wiebe(phi, start, duration, m):
+        z = max(phi - start, 0.0) / duration
+        return 1.0 - math.exp(-6.908 * z ** (m + 1))
+
+    phi = np.radians([-10.0, -1.0, 3.0, 10.0, 30.0, 60.0])
+    expected = [0.12 * wiebe(f, soc, d_p, 2.0) + 0.88 * wiebe(f, soc + 2 * deg, d_d, 0.9) for f in phi]
+    np.testing.assert_allclose(P.burned_fraction(COMB, phi, speed_rpm * RPM, fuel), expected, rtol=1e-12, atol=1e-15)
