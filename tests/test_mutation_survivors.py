@@ -393,3 +393,25 @@ def test_valvetrain_component_power_equals_the_function_on_numbers():
     out = fun(src__mu=0.01, src__p=p, valvetrain__shaft__speed=300.0)
     expected, _ = valvetrain_power(vt, grid.alpha, 300.0, 0.01, 1.6e-8, p, grid, firing)
     assert float(out["valvetrain__power"]) == pytest.approx(expected, rel=1e-12)
+
+
+def test_orifice_flow_falls_linearly_to_zero_in_the_last_band_of_pressure_ratio():
+    # Heywood 1988 App. C (C.8–C.9): ṁ = C_d A p_up/√(RT)·√(2γ/(γ−1)·(r^(2/γ) − r^((γ+1)/γ))), ramped linearly
+    # to 0 over the last `linear_band` of r = p_down/p_up: half-way (r = 1 − band/2) it is half the value at 1 − band
+    from mechloss_casadi.engine.blowby import orifice_mass_flow
+
+    A, T, cd, g, band, p_up = 2e-7, 400.0, 0.8, 1.4, 1e-3, 3e5
+    r = 1 - band
+    edge = cd * A * p_up / math.sqrt(287.0 * T) * math.sqrt(2 * g / (g - 1) * (r ** (2 / g) - r ** ((g + 1) / g)))
+    half = orifice_mass_flow(p_up, (1 - band / 2) * p_up, A, T, cd, g, linear_band=band)
+    assert float(half) == pytest.approx(0.5 * edge, rel=1e-12)
+
+
+def test_naturally_aspirated_full_load_boost_is_ambient_at_every_speed():
+    # no boost_bar in [full_load]: the intake pressure is the ambient 101325 Pa, one value per speed
+    from mechloss_casadi.engine.pressure import FullLoad
+
+    full = FullLoad.from_table({"speeds_rpm": [1000.0, 3000.0], "torque_Nm": [20.0, 25.0],
+                                "brake_efficiency_1": [0.3, 0.32]})
+    got = full.boost_at(np.array([150.0, 250.0, 300.0]))
+    assert got.dtype == float and got.tolist() == [101325.0] * 3
