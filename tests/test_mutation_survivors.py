@@ -415,3 +415,36 @@ def test_naturally_aspirated_full_load_boost_is_ambient_at_every_speed():
                                 "brake_efficiency_1": [0.3, 0.32]})
     got = full.boost_at(np.array([150.0, 250.0, 300.0]))
     assert got.dtype == float and got.tolist() == [101325.0] * 3
+
+
+def test_cylinder_angles_of_a_symbolic_crank_angle_are_the_numeric_ones():
+    # θ_k = α − α_TDC,k with the firing order 1-3-4-2 written out: TDC of cylinders 1, 2, 3, 4 at 0, 540, 180, 360°
+    from mechloss_casadi.engine.dynamics import cylinder_angles
+
+    geom, alpha = Geometry.from_table({}), np.linspace(0.0, 4 * np.pi, 16, endpoint=False)
+    a = ca.SX.sym("a", 16, 1)
+    theta = ca.Function("f", [a], [cylinder_angles(geom, a, True)])(alpha).full()
+    np.testing.assert_allclose(theta, alpha[:, None] - np.radians([0.0, 540.0, 180.0, 360.0])[None, :], atol=1e-15)
+
+
+def test_calibration_solver_cache_keeps_the_newest_sixteen():
+    # a bounded cache: after 18 distinct solvers (Ipopt options differ) 16 remain, the two oldest evicted, and a
+    # fit with the newest options still gives the weighted lstsq answer
+    from mechloss_casadi import calibration as cal
+    from mechloss_casadi.model import COMPONENTS as ALL
+
+    rng = np.random.default_rng(5)
+    m = 8
+    raw = np.zeros((m, len(ALL)))
+    raw[:, :6] = rng.uniform([300, 400, 200, 100, 300, 50], [900, 1200, 600, 400, 900, 150], (m, 6))
+    speed = rng.uniform(100.0, 400.0, m)
+    truth = np.array([0.9, 2e-4, 1.2, 0.8])
+    y = raw[:, 0] * (truth[0] + truth[1] * speed) + raw[:, 1] * truth[2] + raw[:, 2] * truth[3] + raw[:, 3:6].sum(1)
+    cal._SOLVERS.clear()
+    keys = []
+    for i in range(18):
+        result = cal.fit_factors(raw, speed, y, 0.01 * y, options=cal.CalibrationOptions(ipopt={"max_iter": 200 + i}))
+        keys.append(repr(sorted({"max_iter": 200 + i}.items())))
+    held = [k[2] for k in cal._SOLVERS]
+    assert len(held) == 16 and held == keys[2:]
+    np.testing.assert_allclose([result.value(n) for n in ("k1_pis", "k2_pis", "k_bear", "k_valv")], truth, rtol=1e-6)

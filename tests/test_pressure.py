@@ -203,3 +203,12 @@ def test_burned_fraction_is_the_double_wiebe_written_out(speed_rpm):
     phi = np.radians([-10.0, -1.0, 3.0, 10.0, 30.0, 60.0])
     expected = [0.12 * wiebe(f, soc, d_p, 2.0) + 0.88 * wiebe(f, soc + 2 * deg, d_d, 0.9) for f in phi]
     np.testing.assert_allclose(P.burned_fraction(COMB, phi, speed_rpm * RPM, fuel), expected, rtol=1e-12, atol=1e-15)
+
+
+def test_map_summary_fuel_is_the_full_load_fuel_per_stroke_by_hand():
+    # full-load fuel per cylinder and cycle m_f = 4π T/(z η_b H_u) (brake power T·ω over η_b H_u, ω/4π cycles per
+    # second, z cylinders) at 2000 rpm from tormos2018's [full_load] (269.15625 N·m, η_b 0.39), 42.5 MJ/kg; loads
+    # are fractions of it
+    df = P.map_summary(GEOM, COMB, FULL, [2000], [0.5, 1.0], n_samples=720)
+    full_mg = 4 * math.pi * 269.15625 / (4 * 0.39 * 42.5e6) * 1e6
+    np.testing.assert_allclose(df.fuel_mg_per_stroke, [0.5 * full_mg, full_mg], rtol=1e-12)
