@@ -448,3 +448,20 @@ def test_calibration_solver_cache_keeps_the_newest_sixteen():
     held = [k[2] for k in cal._SOLVERS]
     assert len(held) == 16 and held == keys[2:]
     np.testing.assert_allclose([result.value(n) for n in ("k1_pis", "k2_pis", "k_bear", "k_valv")], truth, rtol=1e-6)
+
+
+def test_pump_fits_keep_the_given_section_and_name_bad_columns():
+    # calibrate_fuel_pump returns the given section with k1, k2 replaced (η and the unit reading kept);
+    # calibrate_coolant_pump names the column with a non-finite value
+    from mechloss_casadi import calibration as cal
+    from mechloss_casadi.components.fuel_pump import fuel_volume_flow_volume_control
+
+    spec = dataclasses.replace(FuelPump.from_table({}), efficiency=0.45)
+    mf = np.linspace(0.3e-3, 4e-3, 9)
+    q = fuel_volume_flow_volume_control(mf, 1.3 * spec.k1, 0.7, spec.mass_flow_scale)
+    with pytest.warns(cal.IdentifiabilityWarning):
+        _, fitted = cal.calibrate_fuel_pump(mf, q, spec)
+    assert fitted.efficiency == 0.45 and fitted.k2 == pytest.approx(0.7, rel=1e-6)
+    w = np.linspace(100.0, 400.0, 6)
+    with pytest.raises(DataError, match=r"^flow: 1 non-finite"):
+        cal.calibrate_coolant_pump(w, np.where(w > 350, np.nan, 1e-5 * w), 1e4 * w)
