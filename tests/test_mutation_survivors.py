@@ -465,3 +465,25 @@ def test_pump_fits_keep_the_given_section_and_name_bad_columns():
     w = np.linspace(100.0, 400.0, 6)
     with pytest.raises(DataError, match=r"^flow: 1 non-finite"):
         cal.calibrate_coolant_pump(w, np.where(w > 350, np.nan, 1e-5 * w), 1e4 * w)
+
+
+def test_eq65_fit_reports_its_table_failures_and_bad_options():
+    # the residual table's documented columns; an Ipopt stop carries Ipopt's status and iteration count; an
+    # unknown fit mode is refused naming the choices
+    from mechloss_casadi import calibration as cal
+    from mechloss_casadi.errors import SolverError
+    from mechloss_casadi.model import COMPONENTS as ALL
+
+    rng = np.random.default_rng(9)
+    raw = np.zeros((8, len(ALL)))
+    raw[:, :6] = rng.uniform(100.0, 900.0, (8, 6))
+    speed = rng.uniform(100.0, 400.0, 8)
+    y = raw[:, 0] * (0.9 + 2e-4 * speed) + raw[:, 1] * 1.2 + raw[:, 2] * 0.8 + raw[:, 3:6].sum(1)
+    result = cal.fit_factors(raw, speed, y * (1 + 0.01 * rng.standard_normal(8)), 0.01 * y)
+    documented = {"id", "measured", "modelled", "residual", "sigma", "weighted_residual", "relative_error"}
+    assert result.residuals.columns[0] == "id" and documented <= set(result.residuals.columns)
+    with pytest.raises(SolverError) as err:
+        cal.fit_factors(raw, speed, 1.3 * y, 0.01 * y, options=cal.CalibrationOptions(ipopt={"max_iter": 1}))
+    assert err.value.stats == {"return_status": "Maximum_Iterations_Exceeded", "iter_count": 1}
+    with pytest.raises(SpecError, match=r"fit_factors takes one of \["):
+        cal.fit_factors(raw, speed, y, 0.01 * y, fit="bogus")
