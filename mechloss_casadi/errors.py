@@ -26,6 +26,10 @@ class SolverError(MechlossError, RuntimeError):
         self.stats = stats or {}
 
 
+class CompilerError(MechlossError, RuntimeError):
+    """No C compiler for the compiled fast path, or compiling the generated model failed."""
+
+
 class OutputError(MechlossError, OSError):
     """Writing a results folder or file would destroy data mechloss did not write, or the target is unusable."""
 

@@ -202,7 +202,7 @@ class ParameterProblem:
                 return ca.vertcat(*[sum(power) if c == "N_total" else power[COMPONENTS.index(c)] for c in channels])
 
         args, _ = model.arguments(points, dict(traces))
-        mapped = model.mapped(m)
+        mapped = model.mapped(m, symbolic=True)
 
         def predict(theta: ca.MX) -> ca.MX:
             k = ca.MX(ca.DM(base))

@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from . import backend, parameters
+from . import compiled as compiled_mod
 from .acausal import Component, Flange, System, connect
 from .components.auxiliaries import AUXILIARIES, auxiliary_component
 from .components.bearings import bearing_component
@@ -100,13 +101,18 @@ def active_components(spec: EngineSpec) -> tuple[str, ...]:
 class EngineLossModel:
     """The symbolic whole-engine model of one `EngineSpec` on one crank-angle grid (built once)."""
 
-    def __init__(self, spec: EngineSpec, options: ModelOptions | None = None, free: tuple[str, ...] = ()):
+    def __init__(self, spec: EngineSpec, options: ModelOptions | None = None, free: tuple[str, ...] = (),
+                 compiled: str | bool = "auto"):
         """``free``: TOML key paths of engine parameters that become the ``params`` input (SI values, in
-        this order) of ``cycle_losses`` instead of constants; see `parameters.inventory`."""
+        this order) of ``cycle_losses`` instead of constants; see `parameters.inventory`. ``compiled``:
+        "auto" (default; off with ``MECHLOSS_COMPILED=0``), True or False — whether evaluation and the NLPs
+        run ``cycle_losses`` as cached generated C (`compiled`, built on first use) or in CasADi's VM."""
         self._build(spec, options, free)
         idle = self._inactive()
         if idle:
             raise SpecError(f"free parameter(s) {idle}: {parameters.INACTIVE}")
+        self.compiled = compiled
+        compiled_mod.wanted(compiled)   # a bad value is refused here, not at first use
 
     def _build(self, spec: EngineSpec, options: ModelOptions | None, free) -> None:
         self.spec = spec
@@ -138,6 +144,12 @@ class EngineLossModel:
         freed and why not (structural, trace-only, inactive in this engine, ...), whether it is free in this
         model, meaning and source."""
         return parameters.inventory_table(self.spec, [p.key for p in self.free], _inactive_keys(self.spec))
+
+    @functools.cached_property
+    def fast(self) -> ca.Function:
+        """``cycle_losses`` as the evaluations and NLPs call it: compiled C (with its derivatives) or, without
+        a compiler or with ``compiled=False``, ``function`` itself (CasADi's VM). Same inputs and outputs."""
+        return compiled_mod.fast_function(self.function, self.compiled)
 
     @property
     def n_cylinders(self) -> int:
@@ -278,11 +290,13 @@ class EngineLossModel:
         return self._column(points, "coolant_flow")
 
     @functools.lru_cache(maxsize=4)  # noqa: B019 - one model object lives as long as its maps
-    def mapped(self, m: int, threads: int = 2) -> ca.Function:
-        """``cycle_losses`` mapped over ``m`` points (``threads`` threads; 1 = serial)."""
+    def mapped(self, m: int, threads: int = 2, symbolic: bool = False) -> ca.Function:
+        """``cycle_losses`` mapped over ``m`` points (``threads`` threads; 1 = serial): `fast` for numeric
+        calls, the symbolic ``function`` (differentiable: NLPs) with ``symbolic=True``."""
+        f = self.function if symbolic else self.fast
         if m == 1:
-            return self.function
-        return self.function.map(m, "thread", threads) if threads > 1 else self.function.map(m)
+            return f
+        return f.map(m, "thread", threads) if threads > 1 else f.map(m)
 
     def complete_traces(self, points: pd.DataFrame, traces: dict | None) -> dict[str, np.ndarray]:
         """Check given traces (points, n, z) and fill what is missing (synthetic p_cyl, blow-by p_v2/p_v3)."""

@@ -411,7 +411,7 @@ class LossOptimiser:
         args, _ = self.model.arguments(self.points, self.traces, factors, params, **operating)
         m = len(self.points)
         if backend.is_symbolic(factors, params, *operating.values()):
-            return self.model.mapped(m).call({k: v if backend.is_symbolic(v) else ca.MX(ca.DM(v))
+            return self.model.mapped(m, symbolic=True).call({k: v if backend.is_symbolic(v) else ca.MX(ca.DM(v))
                                               for k, v in args.items()})
         return {k: np.asarray(v) for k, v in self.model.mapped(m)(**args).items()}
 
