@@ -130,9 +130,27 @@ def blackbox_case() -> Case:
         baseline=lambda: scipy_fit(residual, x0, nominal)[0],
         candidates={"1 model evaluation + Ipopt Gauss-Newton": ours},
         rtol=RTOL,
-        notes=[f"scipy evaluated the 28-point model {calls['n']} times per fit (FD Jacobian: 5 per iteration)"],
+        notes=["the model is `cycle_losses` as `EngineLossModel` runs it by default (compiled C when a compiler "
+               "is present) for baseline and candidate alike",
+               f"scipy evaluated the 28-point model {calls['n']} times per fit (FD Jacobian: 5 per iteration)"],
     )
 
 
+def end_to_end_case() -> Case:
+    spec, bench, *_ = _data()
+    models = {flag: EngineLossModel(spec, ModelOptions(n_samples=720), compiled=flag) for flag in (False, True)}
+
+    def calibrate(model):
+        return lambda: np.asarray(cal.calibrate(bench, model).values)
+
+    return Case(
+        name="calibration_end_to_end_28pts_720",
+        description="`calibrate` on data set (b), 720 samples: traces, blow-by, the model at every point, the fit "
+                    "and its statistics",
+        baseline_name="calibrate(), CasADi VM", baseline=calibrate(models[False]),
+        candidates={"calibrate(), compiled C": calibrate(models[True])}, rtol=1e-9,
+        notes=["blow-by traces are cached per (engine, point, trace) after the first (untimed) call"])
+
+
 def cases() -> list[Case]:
-    return [fit_case(), blackbox_case()]
+    return [fit_case(), blackbox_case(), end_to_end_case()]

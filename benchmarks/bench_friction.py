@@ -12,7 +12,10 @@ Ocvirk's eccentricity [T18 Eq. 21] by a vectorised Newton iteration over all ang
 once (log form, bisection safeguard: what a competent numpy user writes, not a scalar root find per angle).
 Candidates: the package's numpy path (unrolled
 Newton, vectorised), the same sub-models as one CasADi MX Function (VM on numeric input, plain call and
-`Function.buffer`), and the whole-engine `cycle_losses` Function (friction outputs only).
+`Function.buffer`), and the whole-engine `cycle_losses` Function (friction outputs only) in the VM and as
+compiled C (`mechloss_casadi.compiled`: the default flags, and with -ffast-math added). The notes give the
+flop-limit estimate: the Function's elementwise operation count (`operation_count`) priced at numpy's
+vectorised throughput per element, measured in the same run.
 
 A second case compares d(N_fr)/dT_oil: a central finite difference of the numpy baseline (2 evaluations)
 against CasADi's exact derivative of `cycle_losses` (one Function of T_oil → (N_fr, dN_fr/dT_oil)).
@@ -32,6 +35,7 @@ import numpy as np
 from benchmarks import Case
 from benchmarks.bench_mechanism import Buffered
 from mechloss_casadi import EngineLossModel, ModelOptions, load_engine
+from mechloss_casadi import compiled as cm
 from mechloss_casadi.components import bearings as brg
 from mechloss_casadi.components.piston import piston_pack_power
 from mechloss_casadi.components.valvetrain import valvetrain_power
@@ -54,8 +58,71 @@ H_T = 1e-3
 def reference_model() -> tuple[EngineLossModel, float]:
     """The reference engine's model on 720 samples (built once per process) and its build time [s]."""
     start = time.perf_counter()
-    model = EngineLossModel(load_engine("tormos2018"), ModelOptions(n_samples=720))
+    model = EngineLossModel(load_engine("tormos2018"), ModelOptions(n_samples=720), compiled=False)
     return model, time.perf_counter() - start
+
+
+#: compiled variants: name → gcc flags
+COMPILED = {"compiled C": cm.FLAGS, "compiled C -ffast-math": (*cm.FLAGS, "-ffast-math")}
+
+
+def compiled_variants(f: ca.Function, notes: list[str]) -> dict[str, ca.Function]:
+    """``f`` compiled with each `COMPILED` flag set (cached; build or cache-hit time in ``notes``)."""
+    cc = cm.compiler()
+    if cc is None:
+        notes.append("no C compiler: compiled variants left out")
+        return {}
+    out = {}
+    for name, flags in COMPILED.items():
+        start = time.perf_counter()
+        out[name] = cm.compiled_function(f, cc, flags)
+        shown = " ".join(f for f in flags if f not in ("-fPIC", "-shared"))
+        notes.append(f"{name} ({shown}): library ready in {time.perf_counter() - start:.1f} s "
+                     f"(a cache hit is < 1 s)")
+    return out
+
+
+#: MX operations that are one transcendental call per element (the rest: one arithmetic operation)
+TRANSCENDENTAL = {ca.OP_EXP, ca.OP_LOG, ca.OP_POW, ca.OP_CONSTPOW, ca.OP_SQRT, ca.OP_ERF, ca.OP_EXPM1, ca.OP_LOG1P,
+                  ca.OP_SIN, ca.OP_COS, ca.OP_TANH, ca.OP_ATAN, ca.OP_ATAN2}
+_ARITHMETIC = {ca.OP_ADD, ca.OP_SUB, ca.OP_MUL, ca.OP_DIV, ca.OP_NEG, ca.OP_SQ, ca.OP_TWICE, ca.OP_FABS,
+               ca.OP_FMIN, ca.OP_FMAX, ca.OP_INV, ca.OP_IF_ELSE_ZERO, ca.OP_LT, ca.OP_LE}
+
+
+def operation_count(f: ca.Function) -> dict[str, int]:
+    """Elementwise operations of one call of the MX Function ``f`` (nested MX Functions included, each
+    called once; a rootfinder is counted as one call of its residual): transcendental and arithmetic."""
+    count = {"transcendental": 0, "arithmetic": 0}
+    for k in range(f.n_instructions()):
+        op = f.instruction_id(k)
+        if op == ca.OP_CALL:
+            inner = f.instruction_MX(k).which_function()
+            inner = inner if inner.class_name() == "MXFunction" else inner.oracle()
+            for key, n in operation_count(inner).items():
+                count[key] += n
+        elif op in TRANSCENDENTAL or op in _ARITHMETIC:
+            size = f.instruction_MX(k).nnz()
+            count["transcendental" if op in TRANSCENDENTAL else "arithmetic"] += size
+    return count
+
+
+def flop_limit(f: ca.Function) -> str:
+    """The operation count of ``f`` and the time it takes at numpy's vectorised rates (measured now)."""
+    count = operation_count(f)
+    x = np.random.default_rng(0).uniform(0.5, 2.0, 2880)   # one 720 × 4 trace: in cache, as in the model
+    out, rate = np.empty_like(x), {}
+    for key, op in (("transcendental", np.exp), ("arithmetic", np.multiply)):
+        args = (x, out) if op is np.exp else (x, x, out)
+        op(*args)
+        start = time.perf_counter()
+        for _ in range(2000):
+            op(*args)
+        rate[key] = (time.perf_counter() - start) / (2000 * x.size)
+    limit = sum(count[k] * rate[k] for k in count)
+    return (f"flop limit: {count['transcendental']:,} transcendental + {count['arithmetic']:,} arithmetic "
+            f"element operations per call ({f.n_instructions()} outer MX instructions); at numpy's vectorised "
+            f"{rate['transcendental'] * 1e9:.1f} ns per exp and {rate['arithmetic'] * 1e9:.2f} ns per multiply "
+            f"element that is {limit * 1e3:.2f} ms per call")
 
 
 def _mechanism(model: EngineLossModel, omega, p_cyl):
@@ -186,7 +253,10 @@ def _single_point(notes: list[str]) -> dict[str, Callable[[], Any]]:
     raw = whole.index_out("raw")
     notes.insert(0, f"EngineLossModel build {t_build:.2f} s (once per engine); sub-model MX Function build "
                     f"{t_sub * 1e3:.0f} ms")
+    notes.append(flop_limit(whole))
+    compiled = compiled_variants(whole, notes)
     return {
+        **{name: (lambda c=c: c(*order)[raw].full()[:3]) for name, c in compiled.items()},
         "baseline": lambda: baseline_friction(model, omega, T_oil, p_cyl, p_v2, p_v3),
         "numpy": lambda: np.array(package_friction(model, *sub_args)),
         "sub": lambda: sub(*sub_args).full(),
@@ -200,7 +270,8 @@ def single_point_case() -> Case:
     notes = ["baseline reuses the package's numpy functions for everything but Ocvirk's ε (see module doc)",
              "cycle_losses computes all 6 components (pumps, oil circuit, film diagnostics) to give the "
              "3 friction powers"]
-    run = lazy(lambda: _single_point(notes), ["baseline", "numpy", "sub", "sub_buffer", "whole", "whole_buffer"])
+    run = lazy(lambda: _single_point(notes), ["baseline", "numpy", "sub", "sub_buffer", "whole", "whole_buffer",
+                                              *COMPILED])
     return Case(
         name="friction_1pt_4cyl_720",
         description=f"piston + bearings + valve-train friction powers at {POINT_ID} (4 cyl × 720 samples)",
@@ -212,6 +283,7 @@ def single_point_case() -> Case:
             "CasADi MX Function of the sub-models, buffer": run["sub_buffer"],
             "cycle_losses Function (friction of raw)": run["whole"],
             "cycle_losses Function, buffer": run["whole_buffer"],
+            **{f"cycle_losses {name}": run[name] for name in COMPILED},
         },
         rtol=RTOL,
         notes=notes,

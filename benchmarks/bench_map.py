@@ -9,7 +9,14 @@ Baseline: the formulas written out in plain numpy, vectorised over points × ang
 timing). Candidates: the package's numpy sub-model functions looped over the points (as in
 `tests/test_model.py::test_every_component_equals_its_submodel_alone`), `cycle_losses` mapped over the 28
 points (`Function.map` serial and `model.mapped(28)` = "thread" with 2 threads), plain calls (numpy → DM →
-numpy conversion of every input and output) and through `Function.buffer` (numpy memory bound once).
+numpy conversion of every input and output) and through `Function.buffer` (numpy memory bound once), in
+CasADi's VM and as compiled C (`mechloss_casadi.compiled`, serial and 2 threads).
+
+A second case measures long maps: ``EngineLossModel.evaluate`` (chunked, compiled) of 100 and of
+``MECHLOSS_BENCH_BIG`` (default 10⁴) distinct operating points spread over the map, each in a fresh
+subprocess (``python benchmarks/bench_map.py --scaling M``), end to end (synthetic traces, blow-by, table):
+wall and CPU time per point and peak resident memory (``ru_maxrss`` of the child). Its timed rows are the
+100-point evaluation in this process (compiled vs VM); the scaling figures are its notes.
 
 The oil pump is not compared: the model solves the acausal oil circuit (smooth relief valve), whose numpy
 counterpart is the closed form of [T18 Eqs. 58–59] (up to 1.3 % apart at the relief point: smooth valve).
@@ -17,19 +24,36 @@ counterpart is the closed form of [T18 Eqs. 58–59] (up to 1.3 % apart at the r
 
 from __future__ import annotations
 
+import argparse
+import os
+import resource
+import subprocess
+import sys
 import time
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
+import pandas as pd
+
+if __name__ == "__main__":   # run as a script (the --scaling child): make `benchmarks` importable
+    sys.path.insert(0, os.path.dirname(os.path.dirname(os.path.abspath(__file__))))
 
 from benchmarks import Case
-from benchmarks.bench_friction import function_args, lazy, package_friction, point_inputs, reference_model
+from benchmarks.bench_friction import (
+    compiled_variants,
+    function_args,
+    lazy,
+    package_friction,
+    point_inputs,
+    reference_model,
+)
 from benchmarks.bench_mechanism import Buffered
 from benchmarks.plain_numpy import RTOL, engine_tables, raw_powers
-from mechloss_casadi import COMPONENTS
+from mechloss_casadi import COMPONENTS, EngineLossModel, ModelOptions, load_engine
 from mechloss_casadi.components.coolant_pump import coolant_pump_power
 from mechloss_casadi.components.fuel_pump import fuel_pump_power
+from mechloss_casadi.points import points_from_frame
 
 COMPARED = ("piston", "bearings", "valvetrain", "coolant_pump", "fuel_pump")
 ROWS = [COMPONENTS.index(c) for c in COMPARED]
@@ -81,12 +105,22 @@ def _prepare(notes: list[str]) -> dict[str, Callable[[], Any]]:
                     f"traces of the {m} points (synthetic p_cyl + blow-by labyrinth) {t_traces:.2f} s, precomputed")
     return {"baseline": plain_baseline(model, points, traces), "loop": lambda: numpy_loop(model, points, traces),
             "serial": plain(serial),
-            "serial_buffer": buffered(serial), "thread": plain(threads), "thread_buffer": buffered(threads)}
+            "serial_buffer": buffered(serial), "thread": plain(threads), "thread_buffer": buffered(threads),
+            **compiled_maps(model, m, plain, buffered, notes)}
+
+
+def compiled_maps(model, m: int, plain, buffered, notes: list[str]) -> dict[str, Callable[[], Any]]:
+    """The compiled ``cycle_losses`` mapped serial and on 2 threads (buffer), as callables of `_prepare`."""
+    compiled = compiled_variants(model.function, notes).get("compiled C")
+    if compiled is None:
+        raise RuntimeError("no C compiler: the compiled candidates of this case cannot run")
+    return {"compiled_serial": plain(compiled.map(m)), "compiled_thread": buffered(compiled.map(m, "thread", 2))}
 
 
 def map_case() -> Case:
     notes = ["the oil pump (implicit circuit in the model, closed form in numpy) is left out of the comparison"]
-    run = lazy(lambda: _prepare(notes), ["baseline", "loop", "serial", "serial_buffer", "thread", "thread_buffer"])
+    run = lazy(lambda: _prepare(notes), ["baseline", "loop", "serial", "serial_buffer", "thread", "thread_buffer",
+                                         "compiled_serial", "compiled_thread"])
     return Case(
         name=f"map_{MAP_POINTS}_points_4cyl_720",
         description=f"raw powers of {', '.join(COMPARED)} at the {MAP_POINTS} reference map points",
@@ -98,11 +132,88 @@ def map_case() -> Case:
             "cycle_losses map serial, buffer": run["serial_buffer"],
             "cycle_losses map thread(2) (model.mapped)": run["thread"],
             "cycle_losses map thread(2), buffer": run["thread_buffer"],
+            "compiled C map serial": run["compiled_serial"],
+            "compiled C map thread(2), buffer": run["compiled_thread"],
         },
         rtol=tuple(RTOL[COMPONENTS.index(c)] for c in COMPARED),
         notes=notes,
     )
 
 
+#: points of the long map (`scaling_case`) and of its reference
+BIG = int(os.environ.get("MECHLOSS_BENCH_BIG", "10000"))
+SMALL = 100
+SCALING_KEYS = ("points", "wall_s", "per_point_ms", "cpu_per_point_ms", "peak_rss_MB")
+
+
+def spread_points(spec, m: int) -> pd.DataFrame:
+    """``m`` distinct SI operating points on a speed × load lattice over the engine's map range."""
+    op = spec.operation
+    side = int(np.ceil(np.sqrt(m)))
+    rpm = np.linspace(min(op.map_speeds), max(op.map_speeds), side) * 30.0 / np.pi
+    load = np.linspace(min(op.map_loads), max(op.map_loads), side) * 100.0
+    speeds, loads = (a.ravel()[:m] for a in np.meshgrid(rpm, load, indexing="ij"))
+    frame = pd.DataFrame({"point_id": [f"p{i}" for i in range(m)], "speed_rpm": speeds, "load_pct": loads})
+    return points_from_frame(frame, spec)
+
+
+def scaling_run(m: int, compiled: bool = True) -> dict[str, float]:
+    """Evaluate ``m`` spread points end to end in this process: wall seconds, per point, peak RSS [MB]."""
+    spec = load_engine("tormos2018")
+    model = EngineLossModel(spec, ModelOptions(n_samples=720), compiled=compiled)
+    assert model.fast is not None   # build or load the library outside the timing
+    points = spread_points(spec, m)
+    start, cpu = time.perf_counter(), time.process_time()
+    table = model.evaluate(points)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu
+    if len(table) != m or not np.all(np.isfinite(table["N_total"])):
+        raise RuntimeError("scaling run: incomplete or non-finite results")
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return {"points": m, "wall_s": wall, "per_point_ms": wall / m * 1e3, "cpu_per_point_ms": cpu / m * 1e3,
+            "peak_rss_MB": peak_mb}
+
+
+def _child(m: int) -> dict[str, float]:
+    run = subprocess.run([sys.executable, __file__, "--scaling", str(m)], capture_output=True, text=True, check=True)
+    return dict(zip(SCALING_KEYS, map(float, run.stdout.split()), strict=True))
+
+
+def scaling_case() -> Case:
+    notes = []
+
+    def setup():
+        spec = load_engine("tormos2018")
+        small, big = _child(SMALL), _child(BIG)
+        for r in (small, big):
+            notes.append(f"{int(r['points'])} points end to end (subprocess): {r['wall_s']:.1f} s, "
+                         f"{r['per_point_ms']:.1f} ms per point ({r['cpu_per_point_ms']:.1f} ms CPU), "
+                         f"peak RSS {r['peak_rss_MB']:.0f} MB")
+        notes.append(f"time per point {BIG} vs {SMALL}: wall {big['per_point_ms'] / small['per_point_ms']:.2f}×, "
+                     f"CPU {big['cpu_per_point_ms'] / small['cpu_per_point_ms']:.2f}×")
+        points = spread_points(spec, SMALL)
+        vm = EngineLossModel(spec, ModelOptions(n_samples=720), compiled=False)
+        fast = EngineLossModel(spec, ModelOptions(n_samples=720), compiled=True)
+        traces = vm.complete_traces(points, None)
+
+        def table(model):
+            return lambda: model.evaluate(points, traces)[["N_fr", "N_a", "N_total"]].to_numpy().T
+
+        return {"vm": table(vm), "compiled": table(fast)}
+
+    run = lazy(setup, ["vm", "compiled"])
+    return Case(name=f"evaluate_{SMALL}_and_{BIG}_points_720",
+                description=f"EngineLossModel.evaluate of {SMALL} spread points (traces given); scaling to {BIG} "
+                            "points end to end in the notes",
+                baseline_name="evaluate, CasADi VM", baseline=run["vm"],
+                candidates={"evaluate, compiled C": run["compiled"]}, rtol=1e-12, notes=notes)
+
+
 def cases() -> list[Case]:
-    return [map_case()]
+    return [map_case(), scaling_case()]
+
+
+if __name__ == "__main__":
+    parser = argparse.ArgumentParser(description="one scaling run: evaluate M spread points end to end")
+    parser.add_argument("--scaling", type=int, required=True, metavar="M")
+    result = scaling_run(parser.parse_args().scaling)
+    print(*(result[k] for k in SCALING_KEYS))

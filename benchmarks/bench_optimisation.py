@@ -1,7 +1,10 @@
 """Operating-parameter NLPs: Ipopt with the exact Hessian (through the symbolic model) vs limited-memory BFGS.
 
 ``cases()`` (for ``benchmarks/run.py``): one point, oil temperature only, 180 samples — baseline the
-limited-memory solve, candidate the exact-Hessian solve, same start, results compared on the optimal loss.
+limited-memory solve, candidate the exact-Hessian solve, same start, results compared on the optimal loss;
+one point with all three variables against scipy SLSQP + finite differences; the 28-point reference map
+(84 variables, aggregated film/λ rows), limited-memory vs exact Hessian (run it with ``--repeat 1``: one
+solve takes seconds).
 
 ``python benchmarks/bench_optimisation.py [--samples N]`` solves every optimise/joint problem file of
 ``problems/`` once with each Hessian in the same run and prints solve time and iterations (an NLP solve
@@ -62,6 +65,11 @@ def cases() -> list[Case]:
                        bounds=list(zip(lbx, ubx, strict=True)), constraints=cons, options={"ftol": 1e-10})
         return np.array([res.fun * full.f_scale])
 
+    whole_map = LossOptimiser(model, reference_map(spec))
+
+    def map_solve(hessian):
+        return lambda: np.array([whole_map.solve(hessian=hessian).objective])
+
     return [Case("nlp_oil_1pt_180", "minimise N_fr + N_a over T_oil at n2500_l25 (180 samples, 3 aggregated "
                  "film/λ rows)", solve("limited-memory"), {"exact Hessian": solve("exact")},
                  baseline_name="limited-memory", rtol=1e-4,
@@ -73,7 +81,11 @@ def cases() -> list[Case]:
                      [rows.solve(hessian="exact").objective])},
                  baseline_name="scipy SLSQP + finite differences", rtol=1e-5,
                  notes=["same objective, constraints, bounds and start; SLSQP's gradients by forward differences "
-                        "of the numeric model (what scipy does without a jac)"])]
+                        "of the numeric model (what scipy does without a jac)"]),
+            Case("nlp_map_28pts_180", "minimise the weighted map loss over T_oil, p_rail, coolant flow at each of "
+                 "the 28 reference points (180 samples, 84 variables)", map_solve("limited-memory"),
+                 {"exact Hessian": map_solve("exact")}, baseline_name="limited-memory", rtol=1e-4,
+                 notes=["the absolute time of each row is the figure of issue 15 (target: ≤ 10 s)"])]
 
 
 def _solve_problem(path: Path, samples: int | None, hessian: str) -> dict:
