@@ -53,8 +53,10 @@ COMPONENTS: tuple[str, ...] = ("piston", "bearings", "valvetrain", "coolant_pump
                                *AUXILIARIES)
 FRICTION: tuple[str, ...] = COMPONENTS[:3]
 POINT_INPUTS: tuple[str, ...] = ("speed", "fuel", "T_oil", "T_coolant", "p_rail", "coolant_flow")
-#: Points per evaluated chunk: bounds the memory of long maps (traces ≈ 70 kB per point at 720 × 4 samples).
-CHUNK_POINTS = 256
+#: Points per evaluated chunk: bounds the memory of long maps (traces ≈ 70 kB per point at 720 × 4 samples; with
+#: the blow-by shooting's work arrays ≈ 1.3 MB per point of a chunk). Measured at 720 × 4 (512 points, compiled):
+#: peak RSS 593 MB with 256, 440 MB with 128, 378 MB with 64; CPU per point 24.5, 21.4, 22.9 ms.
+CHUNK_POINTS = 128
 #: Largest accepted scaled residual of the implicit equations after the Newton solve.
 RESIDUAL_TOL = 1e-8
 
