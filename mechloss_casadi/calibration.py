@@ -502,11 +502,12 @@ def model_components(bench: BenchData, model: EngineLossModel, traces: Mapping[s
 
 def model_points(bench: BenchData, model: EngineLossModel) -> pd.DataFrame:
     """The model's SI points table of the bench points (measured speed, fuel, T_oil, T_coolant, p_rail;
-    coolant_flow for an electric pump, NaN otherwise)."""
+    NaN for a channel the engine does not have, `BenchData.absent`; coolant_flow for an electric pump, NaN
+    otherwise)."""
     table = bench.points
     out = pd.DataFrame({"point_id": table["point_id"]})
     for name in MODEL_INPUT_CHANNELS:
-        out[name] = table[name].to_numpy(float)
+        out[name] = np.nan if name in bench.absent else table[name].to_numpy(float)
     electric = model.spec.coolant_pump.mode == "electric"
     if electric and "coolant_flow" not in table:
         raise DataError("the engine's coolant pump is electric: the bench data needs a coolant_flow channel")
@@ -530,7 +531,7 @@ def input_sigma(bench: BenchData, model: EngineLossModel, traces: Mapping[str, n
     args, _ = model.arguments(points, dict(traces), factors)
     mapped = grad.map(m, "thread", 2) if m > 1 else grad
     g = np.asarray(mapped(**args)["grad"], float).reshape(m, len(MODEL_INPUT_CHANNELS))
-    sig = np.column_stack([bench.sigma(n) for n in MODEL_INPUT_CHANNELS])
+    sig = np.column_stack([np.zeros(m) if n in bench.absent else bench.sigma(n) for n in MODEL_INPUT_CHANNELS])
     return np.sqrt(np.sum((g * sig) ** 2, axis=1))
 
 

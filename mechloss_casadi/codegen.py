@@ -52,6 +52,16 @@ POINT_DOC: tuple[tuple[str, str, str], ...] = (
     ("p_rail", "Pa", "common-rail pressure (>= 0)"),
     ("coolant_flow", "m^3/s", "coolant flow of an electric pump (>= 0; unused by a mechanical pump: pass 0)"),
 )
+
+
+def point_doc(spec: EngineSpec) -> tuple[tuple[str, str, str], ...]:
+    """`POINT_DOC` for ``spec``: an input the engine does not have (`EngineSpec.absent_inputs`: no coolant, no
+    rail) is documented as unused (pass 0; the C API checks only that it is finite)."""
+    absent = spec.absent_inputs()
+    return tuple((name, unit, f"unused: {absent[name]}; pass 0") if name in absent else (name, unit, doc)
+                 for name, unit, doc in POINT_DOC)
+
+
 #: Status codes of the C API: name, value, meaning.
 STATUS: tuple[tuple[str, int, str], ...] = (
     ("OK", 0, "success; every requested output is written"),
@@ -270,6 +280,7 @@ class _Api:
         self.spec, self.n, self.z, self.sizes = spec, n, z, sizes
         self.factors, self.factor_source = tuple(calibration.vector()), calibration.source
         self.inputs = input_ports(n, z, spec.geometry.strokes)
+        self.point_doc, self.absent = point_doc(spec), spec.absent_inputs()
         self.losses, self.jac = loss_ports(n, z), jacobian_ports()
 
     def _table(self, title: str, ports: tuple[Port, ...], kind: str) -> list[str]:
@@ -290,7 +301,7 @@ class _Api:
 
     def header(self) -> str:
         P, p = self.macro_prefix, self.prefix
-        point_lines = [f" *   {i}  {name:<13} [{unit}]  {doc}" for i, (name, unit, doc) in enumerate(POINT_DOC)]
+        point_lines = [f" *   {i}  {name:<13} [{unit}]  {doc}" for i, (name, unit, doc) in enumerate(self.point_doc)]
         factor_lines = [f" *   {i}  {name:<7} = {v!r}" for i, (name, v) in enumerate(zip(FACTOR_NAMES, self.factors,
                                                                                       strict=True))]
         status_lines = [f" *   {P}_{name} = {value}: {doc}" for name, value, doc in STATUS]
@@ -357,8 +368,8 @@ class _Api:
 
     def source(self) -> str:
         P, p = self.macro_prefix, self.prefix
-        checks = [f"  if (!({_C_CHECKS[name].format(x=f'point[{i}]')})) return {P}_ERR_INPUT;"
-                  for i, (name, _, _) in enumerate(POINT_DOC)]
+        checks = [f"  if (!({(_FINITE if name in self.absent else _C_CHECKS[name]).format(x=f'point[{i}]')})) "
+                  f"return {P}_ERR_INPUT;" for i, (name, _, _) in enumerate(POINT_DOC)]
         messages = "\n".join(f'    case {P}_{name}: return "{doc}";' for name, _, doc in STATUS)
         rows = ", ".join(str(port.shape[0]) for port in self.jac)
         out_sizes = ", ".join(str(port.size) for port in self.losses)
@@ -458,7 +469,7 @@ def _c_string(text: str) -> str:
 
 
 #: C conditions on the operating-point entries (``x`` stands for the entry).
-_POSITIVE, _NON_NEGATIVE = "isfinite({x}) && {x} > 0.0", "isfinite({x}) && {x} >= 0.0"
+_POSITIVE, _NON_NEGATIVE, _FINITE = "isfinite({x}) && {x} > 0.0", "isfinite({x}) && {x} >= 0.0", "isfinite({x})"
 _C_CHECKS = {"speed": _POSITIVE, "fuel": _POSITIVE, "T_oil": _POSITIVE, "T_coolant": _POSITIVE,
              "p_rail": _NON_NEGATIVE, "coolant_flow": _NON_NEGATIVE}
 
@@ -493,7 +504,7 @@ def export_fmu(path: str | Path, spec: EngineSpec, *, constants: CalibrationFact
     point, traces = _example_inputs(model, example_point)
     dae = ca.DaeBuilder("mechloss")
     entries = []
-    for (name, unit, doc), value in zip(POINT_DOC, point, strict=True):
+    for (name, unit, doc), value in zip(point_doc(spec), point, strict=True):
         entries.append(_fmu_variable(dae, name, "input", value, unit.replace("^", ""), doc))
     mats = []
     for name, trace in traces.items():

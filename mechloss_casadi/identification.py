@@ -338,7 +338,8 @@ def run_parameter_calibration(data_dir, spec: EngineSpec, free: Sequence[str], o
     from .cycle import CycleGrid
     from .report import markdown_table, results_folder
 
-    bench, meta = load_bench(Path(data_dir), spec.geometry, CycleGrid(n_samples, spec.geometry.strokes))
+    bench, meta = load_bench(Path(data_dir), spec.geometry, CycleGrid(n_samples, spec.geometry.strokes),
+                             absent=spec.absent_inputs())
     data = bench_observations(bench, EngineLossModel(spec, ModelOptions(n_samples=n_samples)), channels)
     progress(f"fitting {list(free)} on {len(bench.point_ids)} points, channels {list(data.channels)}")
     fit = fit_parameters(spec, free, data, n_samples=n_samples)

@@ -110,12 +110,9 @@ def points_from_frame(frame: pd.DataFrame, spec: EngineSpec) -> pd.DataFrame:
 
 def _check_applicable(table: pd.DataFrame, spec: EngineSpec) -> None:
     """Refuse a coolant temperature or rail pressure for an engine that has no coolant or no rail."""
-    if spec.coolant_pump.mode == "none" and "T_coolant" in table:
-        raise DataError("operating points: column with T_coolant given, but the engine has no coolant "
-                        "(coolant_pump.mode = 'none', air-cooled); drop the column")
-    if not spec.fuel_pump.has_rail and "p_rail" in table:
-        raise DataError(f"operating points: column with p_rail given, but the engine has no common rail "
-                        f"(fuel_pump.mode = {spec.fuel_pump.mode!r}); drop the column")
+    for quantity, reason in spec.absent_inputs().items():
+        if quantity in table:
+            raise DataError(f"operating points: column with {quantity} given, but {reason}; drop the column")
 
 
 def _apply_motoring(table: pd.DataFrame, column: pd.Series) -> None:
@@ -172,15 +169,14 @@ def _fill_defaults(table: pd.DataFrame, spec: EngineSpec) -> pd.DataFrame:
     not_applicable = lambda: np.full_like(speed, np.nan)  # noqa: E731
     defaults = {
         "T_oil": lambda: op.oil_temperature(speed, table["load"].to_numpy(), rated),
-        "T_coolant": (lambda: np.full_like(speed, op.T_coolant)) if spec.coolant_pump.mode != "none" else
-        not_applicable,
-        "p_rail": (lambda: op.rail_pressure(speed, table["load"].to_numpy())) if spec.fuel_pump.has_rail else
-        not_applicable,
+        "T_coolant": lambda: np.full_like(speed, op.T_coolant),
+        "p_rail": lambda: op.rail_pressure(speed, table["load"].to_numpy()),
         "coolant_flow": not_applicable,
     }
+    absent = spec.absent_inputs()
     for quantity, make in defaults.items():
         if quantity not in table:
-            table[quantity] = make()
+            table[quantity] = not_applicable() if quantity in absent else make()
     extra = [c for c in PASSED_THROUGH if c in table]
     return table[["point_id", "speed", "load", "fuel", "T_oil", "T_coolant", "p_rail", "coolant_flow", *extra]]
 

@@ -330,7 +330,8 @@ def _run_joint(problem, spec, base, folder, say):
 
     opt = _optimiser(problem, spec, say)
     say("loading the bench data and evaluating the model at the bench points")
-    bench, _meta = load_bench(bench_path(problem.bench.data, base), spec.geometry, opt.model.grid)
+    bench, _meta = load_bench(bench_path(problem.bench.data, base), spec.geometry, opt.model.grid,
+                              absent=spec.absent_inputs())
     from .optimisation import CalibrationBlock
 
     block = CalibrationBlock.from_bench(opt.model, bench)

@@ -251,7 +251,8 @@ def run_calibration(data_dir, spec: EngineSpec, out, *, hessian: str = "gauss-ne
 
     check_target(out, force)
     say = progress or (lambda _msg: None)
-    bench, meta = load_bench(data_dir, spec.geometry, CycleGrid(n_samples, spec.geometry.strokes))
+    bench, meta = load_bench(data_dir, spec.geometry, CycleGrid(n_samples, spec.geometry.strokes),
+                             absent=spec.absent_inputs())
     say(f"building the model ({n_samples} samples)")
     model = EngineLossModel(spec, ModelOptions(n_samples=n_samples))
     say(f"{meta['n_points_kept']} of {meta['n_points_read']} points kept; evaluating the model "

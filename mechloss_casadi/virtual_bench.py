@@ -141,8 +141,9 @@ def _evaluate(model: EngineLossModel, points: pd.DataFrame | None, interring: Ma
     traces = model.complete_traces(points, {**model.traces(points), **dict(interring or {})})
     traces = {k: traces[k] for k in ("p_cyl", "p_v2", "p_v3")}
     table = model.evaluate(points, traces, factors)
-    bench = BenchData(points.drop(columns=["coolant_flow"]).assign(torque=0.0), traces["p_cyl"],
-                      model.spec.geometry, model.grid)
+    absent = model.spec.absent_inputs()
+    bench = BenchData(points.drop(columns=["coolant_flow", *absent]).assign(torque=0.0), traces["p_cyl"],
+                      model.spec.geometry, model.grid, absent=absent)
     return points, traces, table, bench.indicated_power()
 
 
@@ -236,6 +237,8 @@ def measure(truth: Truth, model: EngineLossModel, noise: Noise | None = None, se
         "coolant_flow": truth.coolant_flow * (1 + normal(noise.coolant_flow_relative)),
         "load": pts["load"].to_numpy(float),
     })
+    absent = model.spec.absent_inputs()     # no coolant temperature of an air-cooled engine, ...
+    table = table.drop(columns=list(absent))
     if components:
         if truth.components is None:
             raise DataError(f"virtual bench mode {truth.mode}: the source has no component split; use mode a")
@@ -256,7 +259,7 @@ def measure(truth: Truth, model: EngineLossModel, noise: Noise | None = None, se
     if np.any(measured <= 0):
         raise DataError("measure: the noise made a cylinder pressure <= 0; reduce pegging/white noise")
     return BenchData(table, measured, model.spec.geometry, model.grid,
-                     parse_uncertainty(stated.uncertainty_table()), FILE_UNITS)
+                     parse_uncertainty(stated.uncertainty_table()), FILE_UNITS, absent)
 
 
 def write_dataset(path: str | Path, truth: Truth, bench: BenchData, *, command: str, seed: int,

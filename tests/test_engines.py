@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import math
+import shutil
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -154,3 +156,57 @@ def test_inline_engines_of_1_to_8_cylinders_are_finite(z):
     res = model.evaluate(points)
     per_cylinder = res["N_fr"].to_numpy() / z
     assert np.all(np.isfinite(res["N_total"])) and np.all(per_cylinder > 100.0) and np.all(per_cylinder < 5e3)
+
+
+# ------------------------------------------------------------------------------------------ bench and C export
+def test_bench_of_an_air_cooled_jerk_pump_engine_needs_no_coolant_or_rail(single, tmp_path):
+    from mechloss_casadi.bench import load_bench, write_bench
+    from mechloss_casadi.calibration import input_sigma, model_points, model_traces
+    from mechloss_casadi.virtual_bench import FILE_UNITS, Noise, measure, model_truth
+
+    spec, model = single
+    frame = pd.DataFrame({"speed_rpm": [1500.0, 2500.0, 3600.0], "load_pct": [50.0, 100.0, 75.0]})
+    truth = model_truth(model, points_from_frame(frame, spec))
+    write_bench(tmp_path, measure(truth, model, Noise.off()), units=FILE_UNITS)
+    header = (tmp_path / "points.csv").read_text().splitlines()[0].split(",")
+    assert not any(c.startswith(("T_coolant", "p_rail")) for c in header)
+    with pytest.raises(DataError, match=r"missing required column\(s\) \['T_coolant_degC', 'p_rail_bar'\]"):
+        load_bench(tmp_path, spec.geometry, model.grid)        # an engine with coolant and rail needs both
+    bench, _ = load_bench(tmp_path, spec.geometry, model.grid, absent=spec.absent_inputs())
+    # noise off: the bench's N_i,net − N_e is the true loss (CSV at 12 digits)
+    np.testing.assert_allclose(bench.experimental_loss_power(), truth.loss, rtol=1e-8)
+    points = model_points(bench, model)
+    assert points["T_coolant"].isna().all() and points["p_rail"].isna().all()
+    assert np.all(np.isfinite(input_sigma(bench, model, model_traces(bench, model))))
+    # a channel the engine does not have is refused, naming it and why
+    csv = tmp_path / "points.csv"
+    table = pd.read_csv(csv).assign(T_coolant_degC=85.0)
+    table.to_csv(csv, index=False)
+    with pytest.raises(DataError, match="channel 'T_coolant' given, but the engine has no coolant"):
+        load_bench(tmp_path, spec.geometry, model.grid, absent=spec.absent_inputs())
+
+
+def test_c_export_of_an_engine_without_coolant_and_rail_accepts_zero_there(single, tmp_path):
+    from mechloss_casadi.codegen import STATUS, CompiledModel, build_shared, export_c
+
+    if shutil.which("gcc") is None:
+        pytest.skip("gcc not on PATH: the C export cannot be compiled here")
+    spec, _ = single
+    n = 36
+    export = export_c(tmp_path / "c", spec, n_samples=n, example_point="n2000_l50")
+    header = Path(export.files["api_h"]).read_text()
+    assert "T_coolant     [K]  unused: the engine has no coolant" in header
+    assert "p_rail        [Pa]  unused: the engine has no common rail" in header
+    compiled = CompiledModel(build_shared(export, tmp_path / "build", opt="-O0"), export)
+    small = EngineLossModel(spec, ModelOptions(n_samples=n))
+    points = points_from_frame(pd.DataFrame({"speed_rpm": [2500.0], "load_pct": [80.0]}), spec)
+    args, traces = small.arguments(points)
+    point = np.array([float(args[name][0, 0]) for name in ("speed", "fuel", "T_oil", "T_coolant", "p_rail",
+                                                            "coolant_flow")])
+    assert point[3] == 0.0 and point[4] == 0.0        # the model's own value of an input the engine lacks
+    out = compiled.evaluate(point, traces["p_cyl"][0], traces["p_v2"][0], traces["p_v3"][0])
+    assert out["N_total"].item() == pytest.approx(small.evaluate(points)["N_total"].iloc[0], rel=1e-9)
+    bad = point.copy()
+    bad[3] = math.nan
+    status, _ = compiled.call("evaluate", bad, traces["p_cyl"][0], traces["p_v2"][0], traces["p_v3"][0])
+    assert status == {k: v for k, v, _ in STATUS}["ERR_INPUT"]

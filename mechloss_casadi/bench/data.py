@@ -78,6 +78,19 @@ P_CYL = Channel(PRESSURE, _PRESSURES, True, "cylinder pressure, absolute [Pa]", 
 
 
 
+def required_channels(absent: Mapping[str, str] | None = None) -> list[str]:
+    """Names of the required `CHANNELS` less those the engine does not have (``absent``: name → why)."""
+    return [n for n, c in CHANNELS.items() if c.required and n not in (absent or {})]
+
+
+def check_absent(columns, absent: Mapping[str, str] | None, where: str) -> None:
+    """Refuse a channel the engine does not have (a coolant temperature of an air-cooled engine, ...)."""
+    for name in columns:
+        stem = str(name)
+        if stem in (absent or {}):
+            raise DataError(f"{where}: channel {stem!r} given, but {absent[stem]}; drop the column")
+
+
 @dataclass(frozen=True)
 class Sigma:
     """A 1-sigma channel uncertainty: absolute in SI, or relative (a fraction of the reading)."""
@@ -139,6 +152,8 @@ class BenchData:
     traces: cylinder pressure [Pa], shape (points, grid.n_samples, geometry.cylinders), engine frame.
     uncertainty: 1-sigma per channel name (``p_cyl`` for the traces).
     units: file unit of each column, used by `write_bench` to write the layout back.
+    absent: channels the engine does not have → why (`EngineSpec.absent_inputs`: T_coolant of an
+        air-cooled engine, p_rail without a common rail); they are not required and must not be given.
     """
 
     points: pd.DataFrame
@@ -147,15 +162,17 @@ class BenchData:
     grid: CycleGrid
     uncertainty: Mapping[str, Sigma] = field(default_factory=lambda: parse_uncertainty(None))
     units: Mapping[str, str] = field(default_factory=dict)
+    absent: Mapping[str, str] = field(default_factory=dict)
 
     def __post_init__(self):
         if self.grid.strokes != self.geometry.strokes:
             raise SpecError(f"grid.strokes = {self.grid.strokes} differs from geometry.strokes = "
                             f"{self.geometry.strokes}")
         points = self.points.reset_index(drop=True).copy()
-        missing = [c for c in (POINT_ID, *(n for n, c in CHANNELS.items() if c.required)) if c not in points]
+        missing = [c for c in (POINT_ID, *required_channels(self.absent)) if c not in points]
         if missing:
             raise DataError(f"BenchData.points: missing column(s) {missing}")
+        check_absent(points.columns, self.absent, "BenchData.points")
         points[POINT_ID] = points[POINT_ID].astype(str)
         duplicated = points[POINT_ID][points[POINT_ID].duplicated()].tolist()
         if duplicated:
@@ -174,6 +191,7 @@ class BenchData:
         object.__setattr__(self, "traces", traces)
         object.__setattr__(self, "units", dict(self.units))
         object.__setattr__(self, "uncertainty", dict(self.uncertainty))
+        object.__setattr__(self, "absent", dict(self.absent))
 
     @property
     def point_ids(self) -> list[str]:

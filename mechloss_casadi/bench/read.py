@@ -27,7 +27,9 @@ from .data import (
     POINT_ID,
     PRESSURE,
     BenchData,
+    check_absent,
     parse_uncertainty,
+    required_channels,
     split_column,
 )
 from .experimental import own_frame
@@ -50,11 +52,13 @@ def _numeric(frame: pd.DataFrame, column: str, where: str, ids: pd.Series | None
     return values.to_numpy(dtype=float)
 
 
-def read_points(frame: pd.DataFrame, where: str = "points") -> tuple[pd.DataFrame, dict[str, str]]:
+def read_points(frame: pd.DataFrame, where: str = "points", absent: Mapping[str, str] | None = None
+                ) -> tuple[pd.DataFrame, dict[str, str]]:
     """Points table with unit-suffixed columns → (SI DataFrame, {SI column: file unit}); NaN kept.
 
-    Raises `DataError` for a missing ``point_id``/required channel, a column without a known unit, a unit
-    that does not fit the channel, a quantity given twice, a duplicate point_id or a non-numeric entry.
+    ``absent``: channels the engine does not have → why (`EngineSpec.absent_inputs`): not required, refused
+    if given. Raises `DataError` for a missing ``point_id``/required channel, a column without a known unit,
+    a unit that does not fit the channel, a quantity given twice, a duplicate point_id or a non-numeric entry.
     """
     if POINT_ID not in frame:
         raise DataError(f"{where}: no {POINT_ID!r} column (columns: {list(frame.columns)})")
@@ -80,7 +84,8 @@ def read_points(frame: pd.DataFrame, where: str = "points") -> tuple[pd.DataFram
         units[name] = unit
     if COMMENT in frame:
         out[COMMENT] = frame[COMMENT].fillna("").astype(str).to_numpy()
-    missing = [f"{n}_{c.units[0]}" for n, c in CHANNELS.items() if c.required and n not in out]
+    check_absent(out, absent, where)
+    missing = [f"{n}_{CHANNELS[n].units[0]}" for n in required_channels(absent) if n not in out]
     if missing:
         raise DataError(f"{where}: missing required column(s) {missing} (any unit of the channel will do)")
     points = pd.DataFrame(out)
@@ -191,7 +196,7 @@ class _UnusableTracesError(Exception):
 def bench_from_frames(points: pd.DataFrame, traces: pd.DataFrame, geometry: Geometry, grid: CycleGrid, *,
                       uncertainty: Mapping[str, float] | None = None, strict: bool = False,
                       angle_reference: str = "cylinder", trace_options: Mapping | None = None,
-                      where: str = "frames") -> tuple[BenchData, dict]:
+                      where: str = "frames", absent: Mapping[str, str] | None = None) -> tuple[BenchData, dict]:
     """In-memory bench data (file layout, unit-suffixed columns) → ``(BenchData, metadata)``.
 
     points: the points.csv table; traces: the long traces.csv table (point_id, cylinder,
@@ -199,9 +204,10 @@ def bench_from_frames(points: pd.DataFrame, traces: pd.DataFrame, geometry: Geom
     defaults; angle_reference: "cylinder" (angles from each cylinder's own firing TDC) or "engine" (from
     cylinder 1's); trace_options: keywords of `engine.measured.trace_from_frame` (``tdc_offset_deg``, a
     number or one per cylinder; ``peg_pressure`` [Pa], or "p_boost" to peg each point to its p_boost).
-    A point with a NaN channel, missing traces, a trace that cannot be processed, or a brake torque at or
-    above the indicated torque (N_i,net − N_e ≤ 0) is dropped and listed in ``metadata["dropped"]``;
-    with ``strict=True`` each of these raises `DataError` instead.
+    absent: channels the engine does not have (`EngineSpec.absent_inputs`; no T_coolant of an air-cooled
+    engine, no p_rail without a common rail). A point with a NaN channel, missing traces, a trace that
+    cannot be processed, or a brake torque at or above the indicated torque (N_i,net − N_e ≤ 0) is dropped
+    and listed in ``metadata["dropped"]``; with ``strict=True`` each of these raises `DataError` instead.
     """
     if angle_reference not in _ANGLE_REFERENCES:
         raise DataError(f"angle_reference = {angle_reference!r}: must be one of {list(_ANGLE_REFERENCES)}")
@@ -209,7 +215,7 @@ def bench_from_frames(points: pd.DataFrame, traces: pd.DataFrame, geometry: Geom
         raise SpecError(f"grid.strokes = {grid.strokes}, geometry.strokes = {geometry.strokes}: bench traces "
                         f"need a 4-stroke engine and grid (engine.measured.trace_from_frame)")
     sigma = parse_uncertainty(uncertainty, where)
-    table, units = read_points(points, f"points ({where})")
+    table, units = read_points(points, f"points ({where})", absent)
     long, p_column = read_traces(traces, f"traces ({where})")
     options = _trace_options(trace_options, geometry, grid, angle_reference, p_column)
     if options.get("peg_pressure") == "p_boost" and "p_boost" not in table:
@@ -241,7 +247,7 @@ def bench_from_frames(points: pd.DataFrame, traces: pd.DataFrame, geometry: Geom
     own_traces = np.stack(own, axis=0)
     frame = table.iloc[kept].reset_index(drop=True)
     engine_traces = own_frame(geometry, grid, own_traces, inverse=True)
-    bench = BenchData(frame, engine_traces, geometry, grid, sigma, units)
+    bench = BenchData(frame, engine_traces, geometry, grid, sigma, units, absent or {})
     bench = _drop_nonpositive_losses(bench, drops)
     unknown = sorted(set(groups) - set(table[POINT_ID]))
     metadata = {
@@ -289,7 +295,7 @@ def _drop_nonpositive_losses(bench: BenchData, drops: _Drops) -> BenchData:
         return bench
     keep = np.setdiff1d(np.arange(len(loss)), bad)
     return BenchData(bench.points.iloc[keep], bench.traces[keep], bench.geometry, bench.grid,
-                     bench.uncertainty, bench.units)
+                     bench.uncertainty, bench.units, bench.absent)
 
 
 def _read_metadata(path: Path) -> dict:
@@ -357,13 +363,15 @@ def _trace_table(table: Mapping, path: Path) -> tuple[str, dict]:
 
 
 def load_bench(path: str | Path, geometry: Geometry, grid: CycleGrid, *, strict: bool = False,
-               trace_options: Mapping | None = None) -> tuple[BenchData, dict]:
+               trace_options: Mapping | None = None, absent: Mapping[str, str] | None = None
+               ) -> tuple[BenchData, dict]:
     """Read a bench data directory (points.csv, traces.csv or traces/, metadata.toml) → (BenchData, metadata).
 
     See `bench_from_frames` for the checks and drops; metadata additionally holds ``source_files`` and the
     ``engine``/``source`` tables of metadata.toml. ``[traces]`` gives the angle frame (angle_reference) and
     defaults for ``trace_options`` (tdc_offset_deg, peg_pressure_bar or peg_to = "p_boost", peg_angle_deg,
-    peg_window_deg); ``trace_options`` given here take precedence.
+    peg_window_deg); ``trace_options`` given here take precedence. ``absent``: the engine's
+    `EngineSpec.absent_inputs` (channels it does not have).
     """
     root = Path(path)
     if not root.is_dir():
@@ -378,7 +386,8 @@ def load_bench(path: str | Path, geometry: Geometry, grid: CycleGrid, *, strict:
     bench, meta = bench_from_frames(_read_csv(points_file), traces, geometry, grid,
                                     uncertainty=toml.get("uncertainty"), strict=strict,
                                     angle_reference=reference,
-                                    trace_options={**file_options, **(trace_options or {})}, where=str(root))
+                                    trace_options={**file_options, **(trace_options or {})}, where=str(root),
+                                    absent=absent)
     files = [str(points_file), *trace_files]
     if (root / "metadata.toml").exists():
         files.append(str(root / "metadata.toml"))

@@ -78,6 +78,15 @@ class EngineSpec(Section):
         """Parse and validate a complete TOML document (``extends`` resolved relative to ``folder``)."""
         return _spec_with_origins(_parse(text, where), where, folder or Path.cwd())[0]
 
+    def absent_inputs(self) -> dict[str, str]:
+        """Operating inputs this engine does not have → why (``T_coolant`` air-cooled, ``p_rail`` no rail)."""
+        absent = {}
+        if self.coolant_pump.mode == "none":
+            absent["T_coolant"] = "the engine has no coolant (coolant_pump.mode = 'none', air-cooled)"
+        if not self.fuel_pump.has_rail:
+            absent["p_rail"] = f"the engine has no common rail (fuel_pump.mode = {self.fuel_pump.mode!r})"
+        return absent
+
     def with_calibration(self, factors: CalibrationFactors) -> EngineSpec:
         """A copy with other calibration factors."""
         return self.replace(calibration=factors)
