@@ -379,7 +379,7 @@ def _build_system(spec: EngineSpec, grid: CycleGrid):
     bearings = bearing_component(spec.bearings, grid, geom.bore, mu, cyl.crank_pin_load,
                                  cyl.kinematics.rod_angular_velocity, loads.main_load)
     valves = valvetrain_component(spec.valvetrain, grid, mu, oil.pressure_viscosity, p_cyl,
-                                  grid.firing_angles(geom.firing_order))
+                                  geom.firing_angles)
     coolant = coolant_pump_component(spec.coolant_pump, name="coolant_pump")
     fuel = fuel_pump_component(spec.fuel_pump, name="fuel_pump")
     oil_parts, oil_links = oil_circuit_components(spec.oil_pump, prefix="oil")

@@ -39,14 +39,22 @@ def _quiet(_message: str) -> None:
     return None
 
 
+def _degrees_text(angles) -> str:
+    return "-".join(f"{math.degrees(a):g}" for a in angles)
+
+
 def describe_engine(spec: EngineSpec, origins: dict[str, str] | None = None) -> str:
     """A short markdown description of the engine's main data (units at this edge); with ``origins`` (from
     `load_engine_with_origins`) also every key with its value, unit and where the value came from."""
-    g, b = spec.geometry, spec.bearings.resolved(spec.geometry.bore, spec.geometry.cylinders)
+    g = spec.geometry
+    b = spec.bearings.resolved(g.bore, g.cylinders, g.crank_throws)
+    layout = "inline" if g.layout == "inline" else (f"{math.degrees(g.bank_angle):g}° V, {g.crank_pins} crank pins, "
+                                                    f"pin angles {_degrees_text(g.crank_pin_angles)}°")
     rows = [
         ("engine", spec.name), ("bore × stroke [mm]", f"{g.bore * 1e3:g} × {g.stroke * 1e3:g}"),
         ("rod length [mm]", f"{g.rod_length * 1e3:g}"), ("compression ratio", f"{g.compression_ratio:g}"),
         ("cylinders / firing order", f"{g.cylinders} / {'-'.join(map(str, g.firing_order))}"),
+        ("layout / firing angles [°CA]", f"{layout} / {_degrees_text(g.firing_angles)}"),
         ("displacement [cm³]", f"{g.displacement * 1e6:.0f}"),
         ("rod bearing D × L × c", f"{b.rod.diameter * 1e3:.1f} mm × {b.rod.length * 1e3:.1f} mm × "
                                   f"{b.rod.clearance * 1e6:.0f} µm"),

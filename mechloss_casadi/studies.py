@@ -90,7 +90,7 @@ def follower_study(spec: EngineSpec, load: float = 1.0, n_samples: int = 720) ->
     points = points[np.isclose(points["load"], load)].reset_index(drop=True)
     traces = synthetic_traces(spec, model_grid, points)["p_cyl"]
     oil = spec.lubricant.get_oil()
-    tdc = model_grid.firing_angles(spec.geometry.firing_order)
+    tdc = spec.geometry.firing_angles
     rows = []
     for i, point in points.iterrows():
         mu = float(oil.viscosity(point["T_oil"]))
@@ -120,7 +120,7 @@ def baseline_engine(spec: EngineSpec) -> BaselineEngine:
     """The engine's geometry in the form of the Patton–Nitschke–Heywood correlation (`baselines`); the
     valve-train row follows ``valvetrain.layout`` and ``camshafts_per_bank`` (`pnh_layout`)."""
     g, vt = spec.geometry, spec.valvetrain
-    b = spec.bearings.resolved(g.bore, g.cylinders)
+    b = spec.bearings.resolved(g.bore, g.cylinders, g.crank_throws)
     return BaselineEngine.from_table({
         "bore_mm": g.bore * 1e3, "stroke_mm": g.stroke * 1e3, "cylinders": g.cylinders,
         "compression_ratio_1": g.compression_ratio, "main_bearing_diameter_mm": b.main.diameter * 1e3,
@@ -130,7 +130,7 @@ def baseline_engine(spec: EngineSpec) -> BaselineEngine:
         "valve_lift_mm": 1e3 * max(vt.intake_max_lift, vt.exhaust_max_lift),
         "follower": "roller" if vt.follower == "roller" else "flat",
         "valvetrain_layout": pnh_layout(vt.layout, vt.camshafts_per_bank),
-        "cam_bearings": b.n_main * vt.camshafts_per_bank,
+        "cam_bearings": b.n_main * vt.camshafts_per_bank * g.banks,
     })
 
 
@@ -184,7 +184,7 @@ def point_diagnostics(spec: EngineSpec, speed_rpm: float = 2000.0, load: float =
     rod_speed = journal_bearings.rod_bearing_speed(omega, cyl.kinematics.rod_angular_velocity,
                                                    spec.bearings.include_rod_rotation)
     law = spec.bearings.friction_law
-    tdc = grid.firing_angles(g.firing_order)
+    tdc = g.firing_angles
     oil = spec.lubricant.get_oil()
     valves = {}
     for follower, label in (("flat_tappet", "flat tappet"), ("roller", "roller")):

@@ -28,7 +28,7 @@ if TYPE_CHECKING:
 
 def own_frame(geometry: Geometry, grid: CycleGrid, traces: np.ndarray, inverse: bool = False) -> np.ndarray:
     """Engine-frame traces (points, n, z) → each cylinder relative to its own firing TDC (or back)."""
-    angles = grid.firing_angles(geometry.firing_order)
+    angles = geometry.firing_angles
     sign = 1.0 if inverse else -1.0
     cols = [np.moveaxis(grid.delay(np.moveaxis(traces[:, :, k], 0, 1), sign * angles[k]), 0, 1)
             for k in range(traces.shape[2])]

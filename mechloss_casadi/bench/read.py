@@ -270,7 +270,7 @@ def _trace_options(options: Mapping | None, geometry: Geometry, grid: CycleGrid,
     offsets = np.broadcast_to(np.asarray(options.get("tdc_offset_deg", 0.0), dtype=float),
                               (geometry.cylinders,))
     if angle_reference == "engine":
-        offsets = offsets + np.degrees(grid.firing_angles(geometry.firing_order))
+        offsets = offsets + np.degrees(geometry.firing_angles)
     # α = recorded − offset is taken modulo 720 °CA: wrap to [−360, 360), the range trace_from_frame accepts
     options["tdc_offset_deg"] = tuple(float(x) for x in np.mod(offsets + 360.0, CYCLE_DEG) - 360.0)
     options["pressure_column"] = p_column

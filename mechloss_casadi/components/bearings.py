@@ -119,8 +119,8 @@ class Bearings(Section):
         source=_T4 + " (c row); 3-5x a typical clearance, docs/errata.md #9")
     n_main_bearings: int | None = param(
         "n_main_bearings", None, ge=2, plausible=(2, 17),
-        doc="number of main bearings; default cylinders + 1 (inline engine)",
-        source="assumption: inline engine with a main bearing between every crank throw (T18 Fig. 6)")
+        doc="number of main bearings; default crank throws + 1 (cylinders + 1 inline, z/2 + 1 for a V)",
+        source="assumption: a main bearing between every crank throw (T18 Fig. 6)")
     friction_law: str = param(
         "friction_law", "eqs18_19", choices=FRICTION_LAWS,
         option=True, doc="'eqs18_19': Eq 18 with Eq 19 (Petroff at ε = 0); 'eq20_literal': Eq 20 as printed (4x shear)",
@@ -143,9 +143,10 @@ class Bearings(Section):
             if d is not None and length is not None:
                 _check_aspect(kind, length, d)
 
-    def resolved(self, bore: float, cylinders: int = 4) -> ResolvedBearings:
-        """SI geometry for a bore [m] and number of cylinders; Table 4 rules fill absent values. With symbolic
-        values (free parameters) the checks ran on the numeric spec and are skipped here."""
+    def resolved(self, bore: float, cylinders: int = 4, throws: int | None = None) -> ResolvedBearings:
+        """SI geometry for a bore [m], number of cylinders and of crank throws (default: one per cylinder);
+        Table 4 rules fill absent values. With symbolic values (free parameters) the checks ran on the numeric
+        spec and are skipped here."""
         numeric = not backend.is_symbolic(bore, *(getattr(self, f.name) for f in self.fields()))
         if numeric and not (isinstance(bore, float | int) and 0.0 < bore < 1.0):
             raise SpecError(f"bore = {bore!r} m: must be a number in (0, 1) m")
@@ -163,7 +164,7 @@ class Bearings(Section):
                 except SpecError as exc:
                     raise SpecError(f"{exc}{self._derived_note(kind, bore)}") from None
             geoms[kind] = JournalGeometry(diameter=d, length=length, clearance=c)
-        n_main = _default_if_none(self.n_main_bearings, cylinders + 1)
+        n_main = _default_if_none(self.n_main_bearings, (cylinders if throws is None else throws) + 1)
         return ResolvedBearings(rod=geoms["rod"], main=geoms["main"], n_rod=cylinders, n_main=n_main)
 
 
@@ -468,9 +469,9 @@ def bearing_component(section: Bearings, grid: CycleGrid, bore: float, mu: Array
     Flange ``shaft`` (its speed is the crank speed ω); per kind (``rod``, ``main``) the unknown
     v = log(−log(1 − ε²)) per sample and bearing, the residual of [T18 Eq. 21] (`ocvirk_residual`) and the
     output ``<kind>_film`` h_min traces [m]; output ``power`` [W] = N_fr,bear. mu [Pa·s]; loads (n, z) rod and
-    (n, z + 1) main [N] and the rod angular velocity (n, z) [rad/s] are symbols of the mechanism; bore [m].
+    (n, throws + 1) main [N] and the rod angular velocity (n, z) [rad/s] are symbols of the mechanism; bore [m].
     """
-    geom = section.resolved(bore, backend.shape2(crank_pin_load)[1])
+    geom = section.resolved(bore, backend.shape2(crank_pin_load)[1], backend.shape2(main_load)[1] - 1)
     c = Component(name)
     shaft = c.add_port(Flange("shaft"))
     omega = shaft.speed

@@ -15,11 +15,20 @@ Quasi-static force balance at constant crank speed, friction and gravity neglect
 
 [T18] takes these loads from "the dynamic analysis of the engine mechanism" (its ref. [36]); the main
 bearings share the crank-pin force as in [T18] Fig. 6 (each takes half the force of each adjacent
-cylinder, after its ref. [39]).
+crank throw, after its ref. [39]).
+
+V engines (`Geometry.layout = "v"`, docs/design.md §7): each cylinder's slider is solved in its own frame
+(y along its axis, tilted by γ_k = ∓β/2 from the engine's vertical) and its crank-pin force rotated into the
+engine frame, F = R(γ_k)·F_own; the two rods of a throw (cylinders k and k + z/2, side by side on a shared
+pin or on split pins) each load their own big-end bearing, and the throw's force is the sum of both, split
+half and half onto the mains either side (Taylor 1985, The Internal-Combustion Engine in Theory and
+Practice, Vol. 2, ch. 8: the forces of a V are those of its banks' single-cylinder mechanisms added in the
+engine frame).
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -27,7 +36,6 @@ import casadi as ca
 import numpy as np
 
 from .. import backend
-from ..cycle import CycleGrid
 from ..errors import DataError
 from ..schema import Section, param
 from ..smooth import WIDTHS
@@ -92,7 +100,7 @@ class CylinderForces:
 
 @dataclass(frozen=True)
 class BearingLoads:
-    """Loads of an inline engine: ``cylinders`` fields are (n, z), ``main_*`` are (n, z + 1) (front first)."""
+    """Loads of an engine: ``cylinders`` fields are (n, z), ``main_*`` are (n, throws + 1) (front first)."""
 
     cylinders: CylinderForces
     main_x: Any           #: crankshaft on main bearing j, engine x [N]
@@ -166,17 +174,32 @@ def cylinder_forces(geom: Geometry, masses: Masses, theta, omega, p_gas, p_crank
     return _forces(geom, masses, theta, check_speed(omega, symbolic), p_gas, p_crankcase, xp)
 
 
-def main_bearing_split(z: int) -> np.ndarray:
-    """(z, z + 1) matrix S with S[k, k] = S[k, k + 1] = ½: main loads = crank-pin loads · S ([T18] Fig. 6)."""
-    split = np.zeros((z, z + 1))
-    idx = np.arange(z)
-    split[idx, idx] = split[idx, idx + 1] = 0.5
+def main_bearing_split(throws) -> np.ndarray:
+    """(z, T + 1) matrix S with S[k, t] = S[k, t + 1] = ½ for cylinder k on crank throw t: main loads =
+    crank-pin loads · S ([T18] Fig. 6). ``throws``: the throw of each cylinder (z,), or z for an inline engine."""
+    throws = np.arange(throws) if np.ndim(throws) == 0 else np.asarray(throws, dtype=int)
+    split = np.zeros((throws.size, throws.max() + 2))
+    idx = np.arange(throws.size)
+    split[idx, throws] = split[idx, throws + 1] = 0.5
     return split
+
+
+def to_engine_frame(geom: Geometry, fx, fy, xp):
+    """Forces (n, z) in each cylinder's own frame → engine frame: R(γ_k)·(f_x, f_y), γ_k = `Geometry.axis_angles`
+    (the crank turns from +y toward −x, so a cylinder axis at γ points along (−sin γ, cos γ))."""
+    gamma = geom.axis_angles
+    if not np.any(gamma):
+        return fx, fy
+    cos, sin = np.cos(gamma)[None, :], np.sin(gamma)[None, :]
+    if xp is backend.CA:
+        rows = fx.shape[0]
+        cos, sin = ca.repmat(ca.DM(cos), rows, 1), ca.repmat(ca.DM(sin), rows, 1)
+    return cos * fx - sin * fy, sin * fx + cos * fy
 
 
 def cylinder_angles(geom: Geometry, alpha, symbolic: bool):
     """(n, z) crank angle of each cylinder from its own firing TDC: θ_k = α − α_TDC,k [rad]."""
-    tdc = CycleGrid(strokes=geom.strokes).firing_angles(geom.firing_order)
+    tdc = geom.firing_angles
     if backend.is_symbolic(alpha):
         if alpha.shape[1] != 1:
             raise DataError(f"alpha: shape {alpha.shape}; must be a column of engine crank angles")
@@ -190,14 +213,14 @@ def cylinder_angles(geom: Geometry, alpha, symbolic: bool):
 
 def main_bearing_loads(geom: Geometry, masses: Masses, alpha, omega, p_gas_cylinders,
                        p_crankcase: float = 1e5) -> BearingLoads:
-    """Crank-pin (n, z) and main-bearing (n, z + 1) loads of an inline engine [N].
+    """Crank-pin (n, z) and main-bearing (n, throws + 1) loads of an inline or V engine [N].
 
     ``alpha`` (n,) [rad]: engine crank angle, 0 at firing TDC of cylinder 1; ``p_gas_cylinders`` (n, z)
-    [Pa]: absolute pressure of cylinder k (column k − 1) on the engine angle. Main bearing j (front = 0)
-    takes half the crank-pin force vector of cylinders j and j + 1 ([T18] Fig. 6), so the main loads sum
-    to the crank-pin loads. Numpy or CasADi (for example an MX (n, z) pressure input).
+    [Pa]: absolute pressure of cylinder k (column k − 1) on the engine angle. Crank-pin forces are in the
+    engine frame (`to_engine_frame`); main bearing j (front = 0) takes half the force vector of throws j − 1
+    and j ([T18] Fig. 6), so the main loads sum to the crank-pin loads. Numpy or CasADi (for example an MX
+    (n, z) pressure input).
     """
-    z = geom.cylinders
     xp = backend.namespace(alpha, omega, p_gas_cylinders, p_crankcase)
     symbolic = xp is backend.CA
     theta = cylinder_angles(geom, alpha, symbolic)
@@ -208,7 +231,9 @@ def main_bearing_loads(geom: Geometry, masses: Masses, alpha, omega, p_gas_cylin
     _check_shapes(theta, p_gas, symbolic)
     p_crankcase = as_backend(p_crankcase, "p_crankcase", symbolic)
     forces = _forces(geom, masses, theta, check_speed(omega, symbolic), p_gas, p_crankcase, xp)
-    split = main_bearing_split(z)
+    pin_x, pin_y = to_engine_frame(geom, forces.crank_pin_x, forces.crank_pin_y, xp)
+    forces = dataclasses.replace(forces, crank_pin_x=pin_x, crank_pin_y=pin_y)
+    split = main_bearing_split(geom.throw_of_cylinder)
     if symbolic:
         main_x, main_y = ca.mtimes(forces.crank_pin_x, split), ca.mtimes(forces.crank_pin_y, split)
     else:

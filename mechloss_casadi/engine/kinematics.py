@@ -26,15 +26,20 @@ from dataclasses import dataclass
 from typing import Any
 
 import casadi as ca
+import numpy as np
 
 from .. import backend
+from ..cycle import CycleGrid
 from ..errors import DataError, SpecError
 from ..schema import Section, param
+
+LAYOUTS = ("inline", "v")
+CRANK_PINS = ("shared", "split")
 
 
 @dataclass(frozen=True)
 class Geometry(Section):
-    """Cylinder and crank geometry of an inline engine (SI attributes, unit-suffixed TOML keys)."""
+    """Cylinder and crank geometry of an inline or V engine (SI attributes, unit-suffixed TOML keys)."""
 
     table = "geometry"
 
@@ -50,12 +55,29 @@ class Geometry(Section):
     pin_offset: float = param("pin_offset_mm", 0.0,
                               plausible=(-10.0, 10.0), doc="piston-pin offset, positive toward the thrust side",
                               source="assumption: no offset (not stated in the paper)")
-    cylinders: int = param("cylinders", 4, ge=1, le=16, doc="number of cylinders (inline)",
+    cylinders: int = param("cylinders", 4, ge=1, le=16, doc="number of cylinders (all banks)",
                            source="[T18] Table 1")
     firing_order: tuple[int, ...] = param("firing_order", (1, 3, 4, 2), ge=1, le=16,
-                                          doc="firing order, cylinder numbers from the front",
+                                          doc="firing order, cylinder numbers (V: bank A 1..z/2, bank B "
+                                              "z/2+1..z, each from the front)",
                                           source="assumption: usual inline-4 order")
     strokes: int = param("strokes", 4, choices=(2, 4), doc="strokes per cycle", source="[T18] Table 1")
+    layout: str = param("layout", "inline", choices=LAYOUTS, option=True,
+                        doc="'inline': one bank, one crank throw per cylinder; 'v': two banks, cylinders k "
+                            "(bank A) and k + z/2 (bank B) side by side on crank throw k",
+                        source="docs/design.md §7")
+    bank_angle: float | None = param("bank_angle_deg", None, gt=0, le=180, plausible=(10.0, 180.0),
+                                     doc="V angle between the banks (layout 'v' only); bank A leans "
+                                         "−angle/2, bank B +angle/2 from the engine's vertical",
+                                     source="docs/design.md §7")
+    crank_pins: str = param("crank_pins", "shared", choices=CRANK_PINS, option=True,
+                            doc="layout 'v': the two rods of a throw on one pin ('shared', rods side by side) "
+                                "or on two pins offset as the firing angles require ('split')",
+                            source="Taylor 1985, Vol. 2, ch. 8 (V-engine crank arrangements)")
+    given_firing_angles: tuple[float, ...] | None = param(
+        "firing_angles_deg", None, ge=0, lt=720, plausible=(0.0, 720.0),
+        doc="firing TDC of cylinders 1..z after cylinder 1 [deg CA] (uneven firing); default evenly spaced "
+            "in the firing order", source="user data")
 
     def __post_init__(self):
         for name, key in (("bore", "bore_mm"), ("stroke", "stroke_mm"), ("rod_length", "rod_length_mm")):
@@ -73,6 +95,86 @@ class Geometry(Section):
                             f"1..{self.cylinders} (geometry.cylinders = {self.cylinders})")
         if self.strokes not in (2, 4):
             raise SpecError(f"geometry.strokes = {self.strokes!r}: must be 2 or 4")
+        self._check_banks()
+        self._check_firing_angles()
+
+    def _check_banks(self) -> None:
+        if self.layout == "inline":
+            if self.bank_angle is not None:
+                raise SpecError(f"geometry.bank_angle_deg = {math.degrees(self.bank_angle):g}: only for "
+                                f"layout = 'v' (layout is 'inline')")
+            return
+        if self.cylinders % 2 or self.bank_angle is None:
+            raise SpecError(f"geometry.layout = 'v': needs an even number of cylinders (cylinders = "
+                            f"{self.cylinders}) and geometry.bank_angle_deg"
+                            + ("" if self.bank_angle is None else f" (given: {math.degrees(self.bank_angle):g})"))
+
+    def _check_firing_angles(self) -> None:
+        """Explicit firing angles: cylinder 1 at 0, distinct, in the firing order; shared pins: the bank offset."""
+        period = CycleGrid(n_samples=8, strokes=self.strokes).period
+        if self.given_firing_angles is not None:
+            angles = [round(math.degrees(a), 9) for a in self.given_firing_angles]
+            if len(angles) != self.cylinders or angles[0] != 0.0 or len(set(angles)) != len(angles) or \
+                    max(angles) >= math.degrees(period):
+                raise SpecError(f"geometry.firing_angles_deg = {angles}: needs {self.cylinders} distinct angles "
+                                f"(one per cylinder, cylinder 1 first at 0) below {math.degrees(period):g} deg")
+            order = [k + 1 for k in sorted(range(self.cylinders), key=angles.__getitem__)]
+            if order != list(self.firing_order):
+                raise SpecError(f"geometry.firing_angles_deg = {angles} fire in the order {order}, but "
+                                f"geometry.firing_order = {list(self.firing_order)}")
+        if self.layout != "v" or self.crank_pins != "shared":
+            return
+        half = self.cylinders // 2
+        pins = np.degrees(self.crank_pin_angles)
+        for k in range(half):
+            split = (pins[k + half] - pins[k] + 180.0) % 360.0 - 180.0
+            if abs(split) > 1e-6:
+                fired = math.degrees(self.firing_angles[k + half] - self.firing_angles[k]) % 360.0
+                raise SpecError(
+                    f"geometry: cylinders {k + 1} and {k + half + 1} share crank pin {k + 1} (crank_pins = "
+                    f"'shared'), so cylinder {k + half + 1} reaches TDC bank_angle = "
+                    f"{math.degrees(self.bank_angle):g} deg (mod 360) after cylinder {k + 1}; the firing angles "
+                    f"put it {fired:g} deg (mod 360) after: give firing_angles_deg, another firing_order, or "
+                    f"crank_pins = 'split'")
+
+    @property
+    def firing_angles(self) -> np.ndarray:
+        """Firing TDC angle of each cylinder after cylinder 1's [rad] (z,): ``firing_angles_deg``, or evenly
+        spaced over the cycle in the firing order (docs/design.md §2)."""
+        if self.given_firing_angles is not None:
+            return np.asarray(self.given_firing_angles, dtype=float)
+        return CycleGrid(n_samples=8, strokes=self.strokes).firing_angles(self.firing_order)
+
+    @property
+    def banks(self) -> int:
+        """Cylinder banks: 1 inline, 2 in a V."""
+        return 2 if self.layout == "v" else 1
+
+    @property
+    def crank_throws(self) -> int:
+        """Number of crank throws: one per cylinder inline, one per cylinder pair in a V."""
+        return self.cylinders // 2 if self.layout == "v" else self.cylinders
+
+    @property
+    def throw_of_cylinder(self) -> np.ndarray:
+        """Crank throw (0 = front) of each cylinder (z,): k inline, k mod z/2 in a V."""
+        return np.arange(self.cylinders) % self.crank_throws
+
+    @property
+    def axis_angles(self) -> np.ndarray:
+        """Angle of each cylinder axis from the engine's vertical y [rad] (z,), in the sense of rotation:
+        0 inline; −β/2 for bank A and +β/2 for bank B of a V (Taylor 1985 Vol. 2 ch. 8)."""
+        if self.layout != "v":
+            return np.zeros(self.cylinders)
+        half = self.cylinders // 2
+        return np.repeat([-0.5 * self.bank_angle, 0.5 * self.bank_angle], half)
+
+    @property
+    def crank_pin_angles(self) -> np.ndarray:
+        """Angle of each cylinder's crank pin behind cylinder 1's [rad] in [0, 2π) (z,): TDC of cylinder k
+        is where its pin lies on its own axis, δ_k = φ_k − (γ_k − γ_1) mod 2π (φ firing, γ axis angle)."""
+        gamma = self.axis_angles
+        return np.mod(self.firing_angles - (gamma - gamma[0]), 2.0 * math.pi)
 
     @property
     def crank_radius(self) -> float:

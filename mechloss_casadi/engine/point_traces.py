@@ -97,7 +97,7 @@ def point_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame, option
         raise DataError(f"{options.directory}: no trace file for point(s) {missing} (expected <point_id> with "
                         f"suffix {', '.join(TRACE_SUFFIXES)}); give them files or allow synthetic traces "
                         f"(--synthetic-missing)")
-    firing = grid.firing_angles(geom.firing_order)
+    firing = geom.firing_angles
     firing_deg = {k + 1: math.degrees(a) for k, a in enumerate(firing)}
     order = "-".join(map(str, geom.firing_order))
     p_cyl = np.empty((len(points), grid.n_samples, geom.cylinders))

@@ -36,7 +36,7 @@ from .kinematics import Geometry
 from .operation import Operation
 from .pressure import CombustionModel, FullLoad
 
-BUILTIN_ENGINES: tuple[str, ...] = ("tormos2018", "lombardini15ld500", "inline3")
+BUILTIN_ENGINES: tuple[str, ...] = ("tormos2018", "lombardini15ld500", "inline3", "v6")
 EXTENDS = "extends"
 #: origin of a key that no file states
 SCHEMA_DEFAULT, DERIVED = "schema default", "derived (absent)"

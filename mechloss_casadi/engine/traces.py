@@ -29,7 +29,7 @@ def synthetic_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame) ->
     """Synthetic p_cyl (points, n, z) [Pa] of each point: one trace per point, phase-shifted by firing order;
     a point without fuel gets a motored trace (compression and expansion only, `pressure.synthetic_trace`)."""
     geom = spec.geometry
-    tdc = grid.firing_angles(geom.firing_order)
+    tdc = geom.firing_angles
     cycles_per_s = points["speed"].to_numpy() / (2.0 * math.pi) * 2.0 / geom.strokes
     fuel_per_cycle = points["fuel"].to_numpy() / (geom.cylinders * cycles_per_s)
     boost = boost_for_load(spec.full_load, points["speed"].to_numpy(), np.clip(points["load"].to_numpy(), 0.0, 1.0))
