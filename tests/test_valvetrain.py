@@ -11,6 +11,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from mechloss_casadi.components import valve_drive
 from mechloss_casadi.components import valvetrain as vtm
 from mechloss_casadi.components.valvetrain import FourierLift, ValveTrain, valvetrain_power
 from mechloss_casadi.cycle import CycleGrid
@@ -528,3 +529,33 @@ def test_rotating_bucket_reduces_sliding():
     _, turning = power(TAPPET.replace(tappet_rotation=0.2), 2000)
     np.testing.assert_allclose(turning.intake.speed, 0.8 * still.intake.speed, rtol=1e-12)
     assert power(TAPPET.replace(tappet_rotation=0.2), 2000)[0] < power(TAPPET, 2000)[0]
+
+
+def test_bucket_rotation_from_the_lobe_offset_by_hand():
+    # e = 2 mm, L = 15 mm: y* = √(4 + 56.25) = 7.762087 mm, f = 2/7.762087 = 0.257663; a = −5.5/7.762087 =
+    # −0.708572, b = 9.5/7.762087 = 1.223898, s = ((1 − a)² + (b − 1)²)/(2(b − a)) = (2.919218 + 0.050130)/3.864940
+    # = 0.768278
+    f, s = valve_drive.bucket_rotation(2e-3, 15e-3)
+    assert f == pytest.approx(0.257663, abs=1e-6) and s == pytest.approx(0.768278, abs=1e-6)
+    # independent checks by quadrature over the line contact y ∈ [e − L/2, e + L/2], ω_t = f·v_s/e (v_s = 1):
+    y = np.linspace(-5.5e-3, 9.5e-3, 300001)
+    slide = 1.0 - f / 2e-3 * y
+    assert abs(np.trapezoid(np.sign(slide) * y, y)) < 1e-5 * np.trapezoid(np.abs(y), y)  # friction moment 0
+    assert np.trapezoid(np.abs(slide), y) / 15e-3 == pytest.approx(s, rel=1e-7)           # mean sliding speed
+    assert valve_drive.bucket_rotation(0.0, 15e-3) == (0.0, 1.0)            # centred lobe: T18's tappet
+    assert valve_drive.bucket_rotation(5e-3, 1e-6)[0] == pytest.approx(1.0, abs=1e-6)     # point contact: rolls
+
+
+def test_offset_bucket_in_the_valve_train():
+    _, still = power(TAPPET, 2000)
+    offset = TAPPET.replace(tappet_lobe_offset=2e-3)
+    total, turning = power(offset, 2000)
+    _, s = offset.bucket_rotation
+    np.testing.assert_allclose(turning.intake.speed, s * still.intake.speed, rtol=1e-12)
+    assert total < power(TAPPET, 2000)[0]
+    assert power(TAPPET.replace(tappet_lobe_offset=0.0), 2000)[0] == power(TAPPET, 2000)[0]
+    with pytest.raises(SpecError, match="not both"):
+        ValveTrain.from_table({"tappet_lobe_offset_mm": 2.0, "tappet_rotation_1": 0.1})
+    assert ValveTrain.from_table({"tappet_lobe_offset_mm": 2.0, "follower": "roller"}).bucket_rotation == (0.0, 1.0)
+    with pytest.raises(SpecError, match="must stay on the tappet face"):
+        ValveTrain.from_table({"tappet_lobe_offset_mm": 9.0})

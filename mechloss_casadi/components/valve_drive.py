@@ -18,6 +18,20 @@ mixed lubrication).
 Roller pin: the roller turns on its pin at ω_f = v_roll/R_f; the pin bearing's friction torque is
 μ_pin·F·r_pin (rolling-bearing catalogue form, load F on the roller, r_pin the bore radius), so
 P_pin = μ_pin·F·(r_pin/R_f)·v_roll.
+
+Rotating bucket (flat tappet whose axis is offset by e from the cam lobe's mid-plane, along the camshaft):
+the cam's friction acts along the sliding direction x on the line contact y ∈ [e − L/2, e + L/2] (L the cam
+width, y from the tappet axis) and turns the tappet (Willermet, Pieprzak & Dailey, J. Tribol. 112 (1990)
+655: the rotation lowers the friction mainly by the partial rolling it creates). A tappet turning at ω_t
+moves its surface at ω_t·y in x, so the sliding speed is v_s − ω_t·y and changes sign at y* = v_s/ω_t. With
+friction of uniform magnitude along the line (the limiting-shear / asperity regime of the tappet, [T18
+Eqs 39–41]) and no resisting torque (bore and spring drag neglected: an upper bound of the rotation), the
+moment balance ∫ sign(v_s − ω_t y)·y dy = 0 gives y*² = ((e − L/2)² + (e + L/2)²)/2 = e² + L²/4, i.e. the
+tappet surface at the lobe's mid-plane moves at the fraction f = ω_t e/v_s = e/√(e² + L²/4) of the sliding
+speed (0 for a centred lobe, → 1 for a point contact): the entrainment speed gains ½f·v_s. The dissipated
+power F·v is the line mean of |v_s − ω_t y|: with a = (e − L/2)/y*, b = (e + L/2)/y* (a < 1 < b) the sliding
+speed becomes s·v_s, s = ((1 − a)² + (b − 1)²)/(2(b − a)) (1 at e = 0). The y-component ω_t·x_a of the
+sliding at the contact point x_a = h′ is neglected (as the T18 line contact at the tappet's x_a).
 """
 
 from __future__ import annotations
@@ -94,3 +108,12 @@ def roller_slip(rolling_speed, dt, pin_torque, traction_limit, inertia: float, r
             omega.append(omega[i] + dt * (radius * f - row(pin_torque, i)) / inertia)
     omega_f, traction = xp.vstack(omega), xp.vstack(force)
     return omega_f, traction, radius * (rolling_speed - omega_f)
+
+
+def bucket_rotation(offset: float, cam_width: float) -> tuple[float, float]:
+    """(f, s) of a free-running bucket with its axis offset by ``offset`` [m] from a lobe of width ``cam_width``
+    [m]: tappet surface speed at the lobe's mid-plane f = e/√(e² + L²/4) and the line-mean sliding speed s,
+    both per unit cam sliding speed v_s (module docstring)."""
+    neutral = (offset**2 + 0.25 * cam_width**2) ** 0.5
+    a, b = (offset - 0.5 * cam_width) / neutral, (offset + 0.5 * cam_width) / neutral
+    return offset / neutral, ((1.0 - a) ** 2 + (b - 1.0) ** 2) / (2.0 * (b - a))

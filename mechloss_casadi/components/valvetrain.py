@@ -142,6 +142,13 @@ class ValveTrain(Section):
                                    doc="rotating bucket: tappet surface speed at the contact as a fraction f "
                                        "of the cam's sliding speed (sliding (1 − f)·v_s); 0 = T18",
                                    source="assumption (T18: non-rotating tappet, sliding ω_c(R_0 + h))")
+    tappet_lobe_offset: float | None = param(
+        "tappet_lobe_offset_mm", None, ge=0, lt=50, plausible=(0.0, 10.0),
+        doc="rotating bucket (flat tappet; a roller has none): offset e of the tappet axis from the cam lobe's "
+            "mid-plane (along the camshaft); "
+            "sets the rotation of a free-running bucket (surface fraction e/√(e² + L_cam²/4)) instead of "
+            "tappet_rotation_1", source="valve_drive.bucket_rotation (moment balance of the cam "
+                                        "friction; Willermet et al., J. Tribol. 112 (1990) 655)")
     # --- lever (finger follower, rocker arm, OHV rocker) -------------------------------------------------
     rocker_ratio: float = param("rocker_ratio_1", 1.0, gt=0.5, lt=3.0, plausible=(1.0, 2.2),
                                 doc="kinematic ratio r = valve lift / cam-follower lift = L_v/L_c (1: direct)",
@@ -255,8 +262,32 @@ class ValveTrain(Section):
             raise SpecError(f"valvetrain.follower_offset_mm = {self.offset * 1e3:g}: |e| must be < R_0 + R_f = "
                             f"{(self.base_radius + self.roller_radius) * 1e3:g} mm")
         self._check_layout()
+        self._check_bucket()
         for kind in KINDS:
             _check_geometry(self, kind)
+
+    def _check_bucket(self) -> None:
+        e = self.tappet_lobe_offset
+        if e is None:
+            return
+        if self.tappet_rotation > 0:
+            raise SpecError("valvetrain: give tappet_lobe_offset_mm (rotation from the offset) or "
+                            "tappet_rotation_1 (a fraction), not both")
+        if e + 0.5 * self.cam_width > 0.5 * self.tappet_diameter:
+            raise SpecError(f"valvetrain.tappet_lobe_offset_mm = {e * 1e3:g}: the lobe (cam_width_mm = "
+                            f"{self.cam_width * 1e3:g}) must stay on the tappet face: e + L/2 <= D/2 = "
+                            f"{self.tappet_diameter * 500:g} mm")
+
+    @property
+    def bucket_rotation(self) -> tuple[float, float]:
+        """Rotating bucket (f, s): tappet surface speed and sliding speed per unit cam sliding speed, from
+        `tappet_rotation_1` (f, 1 − f) or from the lobe offset (`valve_drive.bucket_rotation`); (0, 1) for a
+        roller and a non-rotating tappet (T18)."""
+        if self.follower != "flat_tappet":
+            return 0.0, 1.0
+        if self.tappet_lobe_offset is None:
+            return self.tappet_rotation, 1.0 - self.tappet_rotation
+        return valve_drive.bucket_rotation(self.tappet_lobe_offset, self.cam_width)
 
     def _check_layout(self) -> None:
         if self.layout == "direct":
@@ -704,10 +735,10 @@ def _kind_traces(vt: ValveTrain, kind: str, grid: CycleGrid, omega, mu, alpha_pv
     preload = vt.base_circle_preload * tile(1.0 / geo.cos_phi)
     F_N, gate = cam_load(raw, conv(open_weight(r * geo.lift, vt.open_lift)), preload)
     xp = backend.namespace(F_N)
-    rotation = vt.tappet_rotation if vt.follower == "flat_tappet" else 0.0  # rotating bucket: tappet surface
-    v_e = xp.sqrt((omega_c * (tile(geo.entrainment) + 0.5 * rotation * tile(geo.sliding))) ** 2
+    surface, sliding = vt.bucket_rotation  # rotating bucket: tappet surface and sliding per unit v_s
+    v_e = xp.sqrt((omega_c * (tile(geo.entrainment) + 0.5 * surface * tile(geo.sliding))) ** 2
                   + vt.entrainment_floor**2)
-    v_s = (1.0 - rotation) * omega_c * tile(np.abs(geo.sliding))
+    v_s = sliding * omega_c * tile(np.abs(geo.sliding))
     friction, h0, lam = contact_friction(vt, F_N, tile(geo.radius), v_s, v_e, mu, alpha_pv)
     friction = gate * friction
     load = gate * F_N
