@@ -195,11 +195,14 @@ def correlation_truth(model: EngineLossModel, points: pd.DataFrame | None = None
     omega = points["speed"].to_numpy(float)
     boost = boost_for_load(model.spec.full_load, omega, np.clip(points["load"].to_numpy(float), 0.0, 1.0))
     mu = model.spec.lubricant.get_oil().viscosity(points["T_oil"].to_numpy(float))
-    pnh = pnh_fmep(engine, omega, p_intake=boost, viscosity=mu)
+    form = "sandoval"
+    pnh = pnh_fmep(engine, omega, p_intake=boost, viscosity=mu, form=form)
     friction = sum(pnh.power[g] for g in ("crankshaft", "reciprocating", "valvetrain"))
     auxiliaries = table[list(COMPONENTS[3:])].to_numpy(float).sum(axis=1)
     source = {"mode": "b: PNH (SAE 890836) + Sandoval-Heywood (SAE 2003-01-0725) friction, model auxiliaries",
-              "baseline_follower": engine.follower, "baseline_layout": engine.layout}
+              "baseline_follower": engine.follower, "baseline_layout": engine.layout, "baseline_form": form,
+              "baseline_coefficients": "per-layout table of mechloss_casadi.baselines, each value with its "
+                                       "source (docs/errata.md #N22)"}
     truth = _truth("b", model, points, traces, table, indicated, friction + auxiliaries, source, split=True)
     components = truth.components.copy()
     for c, terms in PNH_COMPONENTS.items():
