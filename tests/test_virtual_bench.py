@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import tomllib
 from importlib import resources
 
@@ -131,7 +132,8 @@ def test_written_dataset_loads_back(setup, tmp_path):
 def test_shipped_dataset_headers(name):
     root = resources.files("mechloss_casadi").joinpath("data", "bench", name)
     meta = tomllib.loads(root.joinpath("metadata.toml").read_text("utf-8"))
-    assert meta["source"]["synthetic"] is True and "virtual_bench" in meta["source"]["command"]
+    assert meta["source"]["synthetic"] is True and meta["source"]["generator"] == "mechloss_casadi.virtual_bench"
+    assert re.search(r"virtual[_-]bench", meta["source"]["command"])     # the command that wrote it
     assert meta["source"]["mode"][0] == name[-1]
     assert "NOT MEASURED" in root.joinpath("README.md").read_text("utf-8")
 
