@@ -237,6 +237,7 @@ class EngineLossModel:
     def _evaluate_chunk(self, points: pd.DataFrame, traces, factors, params, threads: int) -> pd.DataFrame:
         points = points.reset_index(drop=True)
         args, traces = self.arguments(points, traces, factors, params)
+        self._check_piston_factor(points, args)
         out = self.mapped(len(points), threads)(**args)
         residual = np.asarray(out["residual_norm"]).ravel()
         if np.any(~(residual <= RESIDUAL_TOL)):
@@ -249,6 +250,19 @@ class EngineLossModel:
         if "blowby" in traces:
             table["blowby"] = traces["blowby"]
         return table
+
+    def _check_piston_factor(self, points: pd.DataFrame, args: dict) -> None:
+        """Refuse a point where k_pis = k1 + k2·n ≤ 0 ([T18 Eq. 65]): a speed the linear piston factor was not
+        fitted for would give a negative piston friction."""
+        factors, speed = np.asarray(args["factors"], float), np.asarray(args["speed"], float).ravel()
+        k_pis = factors[0] + factors[1] * speed
+        bad = np.flatnonzero(~(k_pis > 0.0))
+        if bad.size:
+            i = int(bad[0])
+            raise DataError(f"point {points['point_id'].iloc[i]}: piston factor k_pis = k1_pis + k2_pis·n = "
+                            f"{k_pis[i]:.4g} <= 0 at {speed[i] * 30 / math.pi:.0f} rpm (calibration: "
+                            f"{self.spec.calibration.source}); the constants do not hold at this speed: "
+                            f"re-calibrate over it or give other factors")
 
     def arguments(self, points: pd.DataFrame, traces: dict | None = None, factors=None, params=None,
                   **settings) -> tuple[dict, dict[str, np.ndarray]]:

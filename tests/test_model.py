@@ -16,7 +16,7 @@ from mechloss_casadi.components.oil_pump import oil_pump_power_closed_form
 from mechloss_casadi.components.piston import piston_pack_power
 from mechloss_casadi.components.valvetrain import valvetrain_power
 from mechloss_casadi.engine.dynamics import main_bearing_loads
-from mechloss_casadi.points import reference_map
+from mechloss_casadi.points import points_from_frame, reference_map
 
 N = 180
 
@@ -262,3 +262,14 @@ def test_electric_coolant_pump_takes_the_points_flow_eqs_48_49(case, spec):
     pump = electric.coolant_pump
     np.testing.assert_allclose(out["coolant_pump_raw"], pump.k1 * points["coolant_flow"] ** 3 / pump.efficiency,
                                rtol=1e-12)
+
+
+def test_a_speed_where_the_piston_factor_is_not_positive_is_refused():
+    spec = load_engine("tormos2018")
+    model = EngineLossModel(spec, ModelOptions(n_samples=36))
+    points = points_from_frame(pd.DataFrame({"speed_rpm": [2000.0, 3000.0], "load_pct": [50.0, 50.0]}), spec)
+    # k_pis = k1 + k2·n = 1 − 4e-4·n[rpm]: 0.2 at 2000 rpm, −0.2 at 3000 rpm
+    factors = spec.calibration.replace(k1_pis=1.0, k2_pis=-4e-4 * 30 / math.pi).vector()
+    assert model.evaluate(points.iloc[:1], factors=factors)["piston"].iloc[0] > 0
+    with pytest.raises(DataError, match=r"point 1: piston factor k_pis = k1_pis \+ k2_pis·n = -0.2 <= 0 at 3000 rpm"):
+        model.evaluate(points, factors=factors)
