@@ -286,7 +286,8 @@ def test_bearing_component_has_one_ocvirk_unknown_per_sample_and_the_documented_
 # ------------------------------------------------------------------ survivors of the third round (open list)
 @pytest.mark.parametrize(("ring", "key", "low", "high"), [
     (TopRing, "tangential_force_N", 1.0, 1000.0), (OilRing, "tangential_force_N", 1.0, 1000.0),
-    (SecondRing, "diametral_force_N", 1.0, 3000.0), (TopRing, "height_mm", 0.5, 8.0)])
+    (SecondRing, "diametral_force_N", 1.0, 3000.0), (TopRing, "height_mm", 0.5, 8.0),
+    (OilRing, "end_gap_mm", 0.05, 3.0)])
 def test_ring_plausible_ranges_are_inclusive_and_refuse_just_beyond(ring, key, low, high):
     # the documented plausible ranges (docs/spec.md): both ends accepted, 1e-4 beyond refused by name
     for x in (low, high):
@@ -294,6 +295,12 @@ def test_ring_plausible_ranges_are_inclusive_and_refuse_just_beyond(ring, key, l
     for x in ((1 - 1e-4) * low, (1 + 1e-4) * high):
         with pytest.raises(SpecError, match=f"{key} = .*not plausible"):
             ring.from_table({key: x})
+
+
+def test_ring_back_pressure_takes_only_its_documented_choices():
+    assert OilRing.from_table({"back_pressure": "above"}).back_pressure == "above"     # [T18] Fig. 4
+    with pytest.raises(SpecError, match="back_pressure"):
+        TopRing.from_table({"back_pressure": "below"})
 
 
 def test_a_ring_force_below_one_newton_set_in_si_is_valid_eq_7():
