@@ -1,4 +1,4 @@
-"""A fixed sample of mutation testing that runs in CI: eleven hand-written single-line bugs, each applied alone to a
+"""A fixed sample of mutation testing that runs in CI: fourteen hand-written single-line bugs, each applied alone to a
 copy of the package in a temporary folder, must each make the independent check written for it fail.
 
 The full mutation runs (mutmut, per module) are slow and documented in docs/testing.md; this sample keeps the
@@ -47,6 +47,14 @@ MUTATIONS: list[tuple[str, str, str, str]] = [
      f"{TR}::test_each_ring_is_loaded_by_its_own_pressure_difference"),
     ("calibration.py", "half = stats.t.ppf(0.975, dof)", "half = stats.t.ppf(0.95, dof)",
      f"{CAL}::test_interval_half_width_is_students_t_975_times_std_error"),
+    ("engine/traces.py", "boost = boost_for_load(spec.full_load, points[\"speed\"].to_numpy(),",
+     "boost = boost_for_load(spec.full_load, points[\"speed\"].to_numpy() * 30 / math.pi,",
+     f"{TR}::test_synthetic_trace_starts_compression_at_the_full_load_boost_of_its_speed"),
+    ("engine/traces.py", "rail = float(p_rail) if spec.fuel_pump.has_rail else None", "rail = None",
+     f"{TR}::test_synthetic_trace_burns_with_the_points_own_rail_pressure"),
+    ("components/bearings.py", "rod_bearing_speed(omega, rod_angular_velocity, section.include_rod_rotation)",
+     "rod_bearing_speed(omega, section.include_rod_rotation)",
+     "tests/test_mutation_survivors.py::test_bearing_component_rod_film_uses_the_speed_relative_to_the_rod_eye"),
     ("calibration.py", "        sigma = np.abs(measured)\n", "        sigma = sigma\n",
      f"{CAL}::test_relative_weighting_equals_lstsq_weighted_by_the_measurement"),
 ]
@@ -74,7 +82,7 @@ def test_sandbox_imports_its_own_copy(sandbox):
     assert Path(out.stdout.strip()).is_relative_to(sandbox), out.stdout + out.stderr
 
 
-@pytest.mark.slow  # ~45 s CPU for the eleven (one pytest process each); minutes on loaded shared cores
+@pytest.mark.slow  # ~60 s CPU for the fourteen (one pytest process each); minutes on loaded shared cores
 @pytest.mark.parametrize(("path", "original", "mutated", "test"), MUTATIONS,
                          ids=[f"{m[0]}:{m[2][:40]}" for m in MUTATIONS])
 def test_mutation_is_caught(sandbox, path, original, mutated, test):
