@@ -97,7 +97,7 @@ def _cmd_calibrate(args: argparse.Namespace) -> None:
     from .run import run_calibration
 
     if args.free:
-        from .identification import run_parameter_calibration
+        from .run import run_parameter_calibration
 
         if args.fit != "auto":
             raise MechlossError("--fit chooses among the Eq 65 constants; with --free the keys say what is fitted")
@@ -140,7 +140,7 @@ def _cmd_solve(args: argparse.Namespace) -> None:
 def _cmd_sensitivity(args: argparse.Namespace) -> None:
     from .engine.spec import load_engine
     from .points import read_points, reference_map
-    from .sensitivity import run_sensitivity
+    from .run import run_sensitivity
 
     spec = load_engine(args.engine)
     points = read_points(Path(args.points), spec) if args.points else reference_map(spec)

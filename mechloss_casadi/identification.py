@@ -31,7 +31,7 @@ from . import parameters
 from .calibration import DEFAULT_BOUNDS, CalibrationOptions, FitResult, _fit, _Problem
 from .engine.factors import FACTOR_NAMES, CalibrationFactors
 from .engine.spec import EngineSpec, spec_to_toml
-from .errors import DataError, SolverError, SpecError
+from .errors import DataError, SpecError
 from .model import COMPONENTS, EngineLossModel, ModelOptions, component_factors
 from .units import to_si
 
@@ -325,53 +325,6 @@ def bench_observations(bench, model: EngineLossModel, channels: str = "all") -> 
             raise DataError("bench points: no component channels (N_<component>_W or fmep_<component>_bar)")
         chosen.update(found)
     return Observations(model_points(bench, model), model_traces(bench, model), chosen)
-
-
-def run_parameter_calibration(data_dir, spec: EngineSpec, free: Sequence[str], out, *, channels: str = "all",
-                              n_samples: int = 720, profile: bool = True, progress=lambda _m: None) -> str:
-    """`mechloss calibrate DATA_DIR --free KEYS`: fit ``free`` on a bench directory → ``out`` with
-    ``engine_fitted.toml``, ``parameters.csv``, ``residuals.csv`` and ``summary.md`` (with the
-    profile-likelihood interval of the worst-determined key when ``profile``); returns the summary."""
-    from pathlib import Path
-
-    from .bench import load_bench
-    from .cycle import CycleGrid
-    from .report import markdown_table, results_folder
-
-    bench, meta = load_bench(Path(data_dir), spec.geometry, CycleGrid(n_samples, spec.geometry.strokes),
-                             absent=spec.absent_inputs())
-    data = bench_observations(bench, EngineLossModel(spec, ModelOptions(n_samples=n_samples)), channels)
-    progress(f"fitting {list(free)} on {len(bench.point_ids)} points, channels {list(data.channels)}")
-    fit = fit_parameters(spec, free, data, n_samples=n_samples)
-    profiled = []
-    if profile and any(k not in fit.refused for k in fit.keys):
-        progress("profile likelihood of the worst-determined key")
-        try:
-            key, lo, hi = profile_interval(spec, fit, data, n_samples=n_samples)
-        except (SolverError, DataError) as exc:   # the fit stands; its profile is reported as not available
-            profiled = [f"Profile-likelihood interval not available: {exc}"]
-        else:
-            i = fit.keys.index(key)
-            unit = fit.si_per_key[i]
-            profiled = [f"Profile-likelihood 95 % interval of the worst-determined key {key}: [{lo / unit:.6g}, "
-                        f"{hi / unit:.6g}] (Fisher: [{fit.fit.ci95[i, 0] / unit:.6g}, "
-                        f"{fit.fit.ci95[i, 1] / unit:.6g}])"]
-    summary = "\n\n".join([
-        f"# mechloss calibration of {list(fit.keys)}: {spec.name} on {Path(data_dir).name}",
-        f"{len(fit.fit.residuals)} observations ({', '.join(data.channels)}), Ipopt {fit.fit.status} in "
-        f"{fit.fit.iterations} iterations, R2 = {fit.fit.r_squared:.5f}, RMSE = {fit.fit.rmse:.4g} W, "
-        f"s2 = {fit.fit.s2:.3g}",
-        markdown_table(fit.table(), index=False), *profiled, "## Identifiability",
-        fit.report().replace("\n", "\n\n"),
-        *(["## Warnings", *fit.fit.warnings] if fit.fit.warnings else []),
-        *([f"dropped points: {[d['point_id'] for d in meta['dropped']]}"] if meta.get("dropped") else []),
-    ])
-    with results_folder(out) as folder:
-        (folder / "engine_fitted.toml").write_text(fit.to_toml(), encoding="utf-8")
-        fit.table().to_csv(folder / "parameters.csv", index=False)
-        fit.fit.residuals.to_csv(folder / "residuals.csv", index=False)
-        (folder / "summary.md").write_text(summary + "\n", encoding="utf-8")
-    return summary
 
 
 # ------------------------------------------------------------------------------------------ profile likelihood

@@ -1,11 +1,14 @@
 """The command drivers and their reports: the main job (engine-map and rolling-follower studies), the
-evaluation of a user's points file and the calibration on bench data, each written to a results folder."""
+evaluation of a user's points file, the calibrations on bench data (Eq 65 factors; any parameter set), the
+design sensitivities and the virtual bench, each written to a results folder. The numerics live in their
+modules (`studies`, `calibration`, `identification`, `sensitivity`, `virtual_bench`); this module only drives
+them and formats what they return."""
 
 from __future__ import annotations
 
 import math
 import warnings
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import numpy as np
@@ -18,10 +21,12 @@ from .cycle import CycleGrid
 from .engine.point_traces import TraceOptions, point_traces
 from .engine.pressure import map_summary
 from .engine.spec import EngineSpec, key_rows
-from .errors import DataError
+from .errors import DataError, SolverError
+from .identification import bench_observations, fit_parameters, profile_interval
 from .model import EngineLossModel, ModelOptions
 from .points import read_points
 from .report import check_target, markdown_table, results_folder, save_figure, si_column_names, write_csv
+from .sensitivity import ranked, sensitivity
 from .studies import (
     baseline_comparison,
     chen_flynn_of_map,
@@ -291,6 +296,81 @@ def run_calibration(data_dir, spec: EngineSpec, out, *, hessian: str = "gauss-ne
     held = f"; held: {result.held_text()}" if result.names != FREE else ""
     return (f"{values}; R² = {result.r_squared:.4f}, RMSE = {result.rmse:.4g} W, Ipopt {result.status} in "
             f"{result.iterations} iterations{held}; results in {out}")
+
+
+def run_parameter_calibration(data_dir, spec: EngineSpec, free: Sequence[str], out, *, channels: str = "all",
+                              n_samples: int = 720, profile: bool = True,
+                              progress: Callable[[str], None] = _quiet) -> str:
+    """`mechloss calibrate DATA_DIR --free KEYS`: fit ``free`` on a bench directory → ``out`` with
+    ``engine_fitted.toml``, ``parameters.csv``, ``residuals.csv`` and ``summary.md`` (with the
+    profile-likelihood interval of the worst-determined key when ``profile``); returns the summary."""
+    bench, meta = load_bench(Path(data_dir), spec.geometry, CycleGrid(n_samples, spec.geometry.strokes),
+                             absent=spec.absent_inputs())
+    data = bench_observations(bench, EngineLossModel(spec, ModelOptions(n_samples=n_samples)), channels)
+    progress(f"fitting {list(free)} on {len(bench.point_ids)} points, channels {list(data.channels)}")
+    fit = fit_parameters(spec, free, data, n_samples=n_samples)
+    profiled = []
+    if profile and any(k not in fit.refused for k in fit.keys):
+        progress("profile likelihood of the worst-determined key")
+        try:
+            key, lo, hi = profile_interval(spec, fit, data, n_samples=n_samples)
+        except (SolverError, DataError) as exc:   # the fit stands; its profile is reported as not available
+            profiled = [f"Profile-likelihood interval not available: {exc}"]
+        else:
+            i = fit.keys.index(key)
+            unit = fit.si_per_key[i]
+            profiled = [f"Profile-likelihood 95 % interval of the worst-determined key {key}: [{lo / unit:.6g}, "
+                        f"{hi / unit:.6g}] (Fisher: [{fit.fit.ci95[i, 0] / unit:.6g}, "
+                        f"{fit.fit.ci95[i, 1] / unit:.6g}])"]
+    summary = "\n\n".join([
+        f"# mechloss calibration of {list(fit.keys)}: {spec.name} on {Path(data_dir).name}",
+        f"{len(fit.fit.residuals)} observations ({', '.join(data.channels)}), Ipopt {fit.fit.status} in "
+        f"{fit.fit.iterations} iterations, R2 = {fit.fit.r_squared:.5f}, RMSE = {fit.fit.rmse:.4g} W, "
+        f"s2 = {fit.fit.s2:.3g}",
+        markdown_table(fit.table(), index=False), *profiled, "## Identifiability",
+        fit.report().replace("\n", "\n\n"),
+        *(["## Warnings", *fit.fit.warnings] if fit.fit.warnings else []),
+        *([f"dropped points: {[d['point_id'] for d in meta['dropped']]}"] if meta.get("dropped") else []),
+    ])
+    with results_folder(out) as folder:
+        (folder / "engine_fitted.toml").write_text(fit.to_toml(), encoding="utf-8")
+        fit.table().to_csv(folder / "parameters.csv", index=False)
+        fit.fit.residuals.to_csv(folder / "residuals.csv", index=False)
+        (folder / "summary.md").write_text(summary + "\n", encoding="utf-8")
+    return summary
+
+
+# ------------------------------------------------------------------------------------------ sensitivities
+def run_sensitivity(spec: EngineSpec, points: pd.DataFrame, out: Path, *, components: bool = False,
+                    n_samples: int = 720, free: tuple[str, ...] | None = None, top: int = 15,
+                    progress: Callable[[str], None] = _quiet) -> str:
+    """Sensitivities of every freeable parameter (or ``free``) at ``points`` → ``out`` with
+    ``sensitivities.csv``, ``summary.md`` (ranked table) and one tornado plot per point; returns the summary."""
+    from .plots.sensitivity import plot_tornado
+
+    if free is None:
+        table = EngineLossModel(spec, ModelOptions(n_samples=n_samples)).parameters
+        free = tuple(table.loc[table["freeable"], "key"])
+    progress(f"building the model with {len(free)} free parameters ({n_samples} samples per cycle)")
+    model = EngineLossModel(spec, ModelOptions(n_samples=n_samples), free=free)
+    progress(f"reverse-mode derivatives at {len(points)} point(s)")
+    table = sensitivity(model, points, components=components)
+    top_rows = ranked(table).head(top)
+    summary = "\n\n".join([
+        f"# mechloss sensitivities: {spec.name}, {len(points)} point(s), {len(free)} parameters",
+        "Exact derivatives of N_total (reverse AD, traces fixed); derivative in W per unit of the key as written "
+        "in the TOML; elasticity = θ/N·∂N/∂θ (θ in SI). Ranked by the largest |elasticity| over the points:",
+        markdown_table(top_rows, index=False),
+    ])
+    with results_folder(out) as folder:
+        table.to_csv(folder / "sensitivities.csv", index=False)
+        ranked(table).to_csv(folder / "ranking_N_total.csv", index=False)
+        for pid, rows in table[table["output"] == "N_total"].groupby("point_id", sort=False):
+            save_figure(plot_tornado(rows, top=top, title=f"{spec.name} {pid}: N_total = "
+                                     f"{from_si(rows['output_value'].iloc[0], 'kW'):.3g} kW"),
+                        folder / f"tornado_{pid}.png")
+        (folder / "summary.md").write_text(summary + "\n", encoding="utf-8")
+    return summary
 
 
 # ------------------------------------------------------------------------------------------ virtual bench

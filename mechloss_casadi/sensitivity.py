@@ -10,16 +10,12 @@ equations by the implicit-function theorem). The traces are inputs and stay fixe
 
 from __future__ import annotations
 
-from collections.abc import Callable
-from pathlib import Path
-
 import casadi as ca
 import numpy as np
 import pandas as pd
 
 from .errors import SpecError
 from .model import COMPONENTS, EngineLossModel, active_components
-from .units import from_si
 
 #: Output units of the sensitivity table.
 OUTPUT_UNITS = {"N_total": "W", **{c: "W" for c in COMPONENTS}, **{f"{c}_fmep": "bar" for c in COMPONENTS}}
@@ -80,37 +76,3 @@ def ranked(table: pd.DataFrame, output: str = "N_total") -> pd.DataFrame:
                     elasticity_max=("elasticity", "max"), derivative_median=("derivative", "median"))
     summary["rank_by"] = g["elasticity"].apply(lambda e: float(np.max(np.abs(e))))
     return summary.sort_values("rank_by", ascending=False).drop(columns="rank_by").reset_index()
-
-
-def run_sensitivity(spec, points: pd.DataFrame, out: Path, *, components: bool = False, n_samples: int = 720,
-                    free: tuple[str, ...] | None = None, top: int = 15,
-                    progress: Callable[[str], None] = lambda _m: None) -> str:
-    """Sensitivities of every freeable parameter (or ``free``) at ``points`` → ``out`` with
-    ``sensitivities.csv``, ``summary.md`` (ranked table) and one tornado plot per point; returns the summary."""
-    from .model import ModelOptions
-    from .plots.sensitivity import plot_tornado
-    from .report import markdown_table, results_folder, save_figure
-
-    if free is None:
-        table = EngineLossModel(spec, ModelOptions(n_samples=n_samples)).parameters
-        free = tuple(table.loc[table["freeable"], "key"])
-    progress(f"building the model with {len(free)} free parameters ({n_samples} samples per cycle)")
-    model = EngineLossModel(spec, ModelOptions(n_samples=n_samples), free=free)
-    progress(f"reverse-mode derivatives at {len(points)} point(s)")
-    table = sensitivity(model, points, components=components)
-    top_rows = ranked(table).head(top)
-    summary = "\n\n".join([
-        f"# mechloss sensitivities: {spec.name}, {len(points)} point(s), {len(free)} parameters",
-        "Exact derivatives of N_total (reverse AD, traces fixed); derivative in W per unit of the key as written "
-        "in the TOML; elasticity = θ/N·∂N/∂θ (θ in SI). Ranked by the largest |elasticity| over the points:",
-        markdown_table(top_rows, index=False),
-    ])
-    with results_folder(out) as folder:
-        table.to_csv(folder / "sensitivities.csv", index=False)
-        ranked(table).to_csv(folder / "ranking_N_total.csv", index=False)
-        for pid, rows in table[table["output"] == "N_total"].groupby("point_id", sort=False):
-            save_figure(plot_tornado(rows, top=top, title=f"{spec.name} {pid}: N_total = "
-                                     f"{from_si(rows['output_value'].iloc[0], 'kW'):.3g} kW"),
-                        folder / f"tornado_{pid}.png")
-        (folder / "summary.md").write_text(summary + "\n", encoding="utf-8")
-    return summary
