@@ -7,7 +7,8 @@ journal bearings (Ocvirk's eccentricity as implicit equations), the valve train 
 `casadi.Function` ``cycle_losses``:
 
 inputs (per operating point, SI): ``speed`` [rad/s], ``fuel`` [kg/s], ``T_oil`` [K], ``T_coolant`` [K],
-``p_rail`` [Pa], ``coolant_flow`` [m³/s] (through the coolant pump, either mode), ``p_cyl``, ``p_v2``, ``p_v3``
+``p_rail`` [Pa], ``coolant_flow`` [m³/s] (an electric pump's flow; a mechanical pump derives its own from
+the speed, [T18 Eq. 50]), ``p_cyl``, ``p_v2``, ``p_v3``
 (n × z) [Pa] absolute cylinder and inter-ring pressures, ``factors`` (7) of [T18 Eq. 65] in
 `FACTOR_NAMES` order;
 
@@ -35,7 +36,7 @@ from . import compiled as compiled_mod
 from .acausal import Component, Flange, System, connect
 from .components.auxiliaries import AUXILIARIES, auxiliary_component
 from .components.bearings import bearing_component
-from .components.coolant_pump import coolant_flow, coolant_pump_component
+from .components.coolant_pump import coolant_pump_component, mechanical_flow
 from .components.fuel_pump import fuel_pump_component
 from .components.oil_pump import oil_circuit_components
 from .components.piston import piston_component
@@ -116,8 +117,10 @@ class EngineLossModel:
         self.compiled = compiled
         compiled_mod.wanted(compiled)   # a bad value is refused here, not at first use
 
-    def _build(self, spec: EngineSpec, options: ModelOptions | None, free) -> None:
+    def _build(self, spec: EngineSpec, options: ModelOptions | None, free, driven_coolant_pump: bool = False) -> None:
         self.spec = spec
+        self.driven_coolant_pump = driven_coolant_pump and spec.coolant_pump.mode == "mechanical"
+        self._variable_drive: EngineLossModel | None = None
         self.options = options or ModelOptions()
         self.grid = CycleGrid(self.options.n_samples, spec.geometry.strokes)
         self.free = tuple(parameters.select(spec, free))
@@ -127,7 +130,7 @@ class EngineLossModel:
                              description="free engine parameters (SI), in EngineLossModel.free order")
         self._theta = theta
         self._symbolic = parameters.symbolic_spec(spec, list(self.free), theta) if self.free else spec
-        self.system, self._links = _build_system(self._symbolic, self.grid)
+        self.system, self._links = _build_system(self._symbolic, self.grid, self.driven_coolant_pump)
         if self.free:
             self.system.components.append(holder)
         self.function = self._translate()
@@ -156,6 +159,26 @@ class EngineLossModel:
     @property
     def n_cylinders(self) -> int:
         return self.spec.geometry.cylinders
+
+    @property
+    def takes_coolant_flow(self) -> bool:
+        """Whether the ``coolant_flow`` input reaches the coolant pump: an electric pump, or a mechanical one on a
+        variable drive (`with_variable_coolant_drive`); a mechanical pump on its own drive delivers k₂·n
+        itself [T18 Eq. 50] and an air-cooled engine has no pump."""
+        return self.spec.coolant_pump.mode == "electric" or self.driven_coolant_pump
+
+    def with_variable_coolant_drive(self) -> EngineLossModel:
+        """This model with its mechanical coolant pump on a variable drive: the pump takes its flow from the
+        ``coolant_flow`` input ([T18 Eqs 48–49] at the chosen flow) instead of k₂·n — the optimiser's
+        coolant-flow variable. Same free parameters (their vector is this model's); built once. Other pumps:
+        the model itself."""
+        if self.spec.coolant_pump.mode != "mechanical" or self.driven_coolant_pump:
+            return self
+        if self._variable_drive is None:
+            driven = object.__new__(EngineLossModel)
+            driven._build(self.spec, self.options, [p.key for p in self.free], driven_coolant_pump=True)
+            self._variable_drive = driven
+        return self._variable_drive
 
     # ------------------------------------------------------------------------------------ translation
     def _translate(self) -> ca.Function:
@@ -270,8 +293,8 @@ class EngineLossModel:
         and the completed traces (`complete_traces`).
 
         Each operating input is a 1 × m row: from ``settings`` when given there (numeric or CasADi, e.g. an
-        optimiser's decision variables), else from ``points``; a coolant flow left NaN there is the pump's own
-        delivery k₂·n [T18 Eq. 50]. Traces (points, n, z) [Pa] go side by side as n × (m·z). ``factors``: 7
+        optimiser's decision variables), else from ``points`` (`input_row`). Traces (points, n, z) [Pa] go
+        side by side as n × (m·z). ``factors``: 7
         values of [T18 Eq. 65], ``params``: the free parameters (SI, `free` order), each numeric or CasADi
         (default: the spec's), repeated to one column per point — or, numeric, one row per point.
         """
@@ -279,7 +302,7 @@ class EngineLossModel:
         m = len(points)
         args = {}
         for name in POINT_INPUTS:
-            args[name] = settings[name] if name in settings else self._column(points, name)[None, :]
+            args[name] = settings[name] if name in settings else self.input_row(points, name)[None, :]
         for name in TRACE_NAMES:
             args[name] = np.concatenate(list(traces[name]), axis=1)
         factors = self.spec.calibration.vector() if factors is None else factors
@@ -291,19 +314,37 @@ class EngineLossModel:
                 _per_point(params, m, len(self.free), f"params ({', '.join(p.key for p in self.free)}; SI)")
         return args, traces
 
-    def _column(self, points: pd.DataFrame, name: str) -> np.ndarray:
-        """One operating input per point [SI]; the coolant flow defaults to the pump's own delivery."""
+    def input_row(self, points: pd.DataFrame, name: str) -> np.ndarray:
+        """Operating input ``name`` per point [SI] as the model takes it from an SI points table.
+
+        An input the engine does not have (`EngineSpec.absent_inputs`: no coolant, no rail) is not read and is 0
+        (unused, as the C API documents it); the coolant flow of a mechanical pump on its own drive is not read
+        either: it is the pump's delivery (`coolant_pump.mechanical_flow`, [T18 Eq. 50]; the pump derives it
+        from the speed itself). Every other input must be a finite number in ``points``.
+        """
+        if name in self.spec.absent_inputs():
+            return np.zeros(len(points))
+        if name == "coolant_flow" and not self.takes_coolant_flow:
+            return self.own_coolant_flow(points)
         values = points[name].to_numpy(float)
-        if name in ("T_coolant", "p_rail"):   # NaN: the engine has no coolant or no rail (unused inputs)
-            values = np.nan_to_num(values, nan=0.0)
-        if name == "coolant_flow":
-            own = coolant_flow(points["speed"].to_numpy(float), self.spec.coolant_pump.k2)   # [T18 Eq. 50]
-            values = np.where(np.isnan(values), own, values)
+        bad = np.flatnonzero(~np.isfinite(values))
+        if bad.size:
+            raise DataError(f"model input {name!r} of point {points['point_id'].iloc[int(bad[0])]!r}: "
+                            f"{values[bad[0]]} is not a finite number")
         return values
 
+    def own_coolant_flow(self, points: pd.DataFrame) -> np.ndarray:
+        """The coolant pump's own delivery per point [m³/s]: k₂·n [T18 Eq. 50] (`coolant_pump.mechanical_flow`);
+        0 without a coolant pump."""
+        if self.spec.coolant_pump.mode == "none":
+            return np.zeros(len(points))
+        return mechanical_flow(points["speed"].to_numpy(float), self.spec.coolant_pump.k2)
+
     def coolant_flow(self, points: pd.DataFrame) -> np.ndarray:
-        """Coolant flow per point [m³/s]: the points' own, or the pump's delivery k₂·n [T18 Eq. 50] where NaN."""
-        return self._column(points, "coolant_flow")
+        """Coolant flow per point [m³/s] through the pump: the points' own where given, else the pump's own
+        delivery (`own_coolant_flow`)."""
+        given = points["coolant_flow"].to_numpy(float)
+        return np.where(np.isnan(given), self.own_coolant_flow(points), given)
 
     @functools.lru_cache(maxsize=4)  # noqa: B019 - one model object lives as long as its maps
     def mapped(self, m: int, threads: int = 2, symbolic: bool = False) -> ca.Function:
@@ -370,8 +411,9 @@ def _per_point(values, m: int, n: int, name: str) -> np.ndarray:
     return np.ascontiguousarray(arr.T)
 
 # ------------------------------------------------------------------------------------------ system
-def _build_system(spec: EngineSpec, grid: CycleGrid):
-    """The engine as an acausal System, and how each system input is fed from the model's inputs."""
+def _build_system(spec: EngineSpec, grid: CycleGrid, driven_coolant_pump: bool = False):
+    """The engine as an acausal System, and how each system input is fed from the model's inputs
+    (``driven_coolant_pump``: a mechanical coolant pump takes its flow from the ``coolant_flow`` input)."""
     n, z = grid.n_samples, spec.geometry.cylinders
     geom = spec.geometry
     oil = spec.lubricant.get_oil()
@@ -394,7 +436,7 @@ def _build_system(spec: EngineSpec, grid: CycleGrid):
                                  cyl.kinematics.rod_angular_velocity, loads.main_load)
     valves = valvetrain_component(spec.valvetrain, grid, mu, oil.pressure_viscosity, p_cyl,
                                   geom.firing_angles)
-    coolant = coolant_pump_component(spec.coolant_pump, name="coolant_pump")
+    coolant = coolant_pump_component(spec.coolant_pump, name="coolant_pump", driven=driven_coolant_pump)
     fuel = fuel_pump_component(spec.fuel_pump, name="fuel_pump")
     oil_parts, oil_links = oil_circuit_components(spec.oil_pump, prefix="oil")
     auxiliaries = [auxiliary_component(spec.auxiliaries, name) for name in AUXILIARIES]

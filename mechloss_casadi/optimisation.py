@@ -19,10 +19,9 @@ the problem re-solved from the optimum (`REFINEMENTS` at most) until the true mi
 The cylinder-pressure and inter-ring traces stay at each point's nominal trace (the rail pressure moves
 the synthetic heat release only weakly), so the decision variables enter the symbolic model directly:
 T_oil → viscosity of every component, p_rail → fuel pump [T18 Eqs. 60–64], coolant flow → pump
-[T18 Eqs. 48–49]. With a mechanical coolant pump in the spec, a flow other than the pump's own law
-V̇ = k₂n [T18 Eq. 50] is applied by the pump's affinity law N_cool ∝ V̇³ (`coolant_pump.affinity_power`, a
-pump driven at another ratio on the same circuit); with ``coolant_pump.mode = "electric"`` the model's own
-input is used.
+[T18 Eqs. 48–49]. A mechanical coolant pump is put on a variable drive
+(`EngineLossModel.with_variable_coolant_drive`: the same pump on the same circuit, its flow the decision
+variable instead of its own V̇ = k₂n [T18 Eq. 50]); an electric pump takes the flow as it is.
 
 Ipopt solves every problem with exact derivatives through the symbolic model (or a limited-memory Hessian
 for comparison); variables are scaled to order one (temperature with an offset), constraints are ratios to
@@ -47,7 +46,6 @@ import pandas as pd
 
 from . import backend
 from .components.auxiliaries import AUXILIARIES
-from .components.coolant_pump import affinity_power
 from .engine.factors import FACTOR_NAMES
 from .errors import DataError, SolverError, SpecError
 from .model import COMPONENTS, EngineLossModel
@@ -77,8 +75,6 @@ AGGREGATION_SHARPNESS = 500.0
 #: Re-solves that move an active aggregated bound by the measured gap, and the tolerance on the true minimum.
 REFINEMENTS = 4
 REFINE_TOL = 1e-5
-#: row of the coolant pump in the model's power vectors
-_COOLANT_ROW = COMPONENTS.index("coolant_pump")
 #: Ipopt's acceptable level (scaled NLP error). The ring Stribeck law [T18 Eqs. 10–11] has a kink at S_cr at
 #: every crank-angle sample, so N_pis(T_oil) is piecewise concave with many small convex kinks (spacing
 #: ≈ 1 K at 180 samples); the optimum sits on a kink and the dual infeasibility cannot fall below the
@@ -347,12 +343,11 @@ class LossOptimiser:
             raise DataError(f"weights: need {m} non-negative values with a positive sum, got {self.weights}")
         self.traces = model.complete_traces(self.points, traces)
         spec = model.spec
-        self.mechanical = spec.coolant_pump.mode == "mechanical"
-        self.own_flow = model.coolant_flow(self.points.assign(coolant_flow=np.nan))      # [T18 Eq. 50]
+        self._driven = model.with_variable_coolant_drive()     # the coolant flow reaches the pump in every mode
         speed = self.points["speed"].to_numpy(float)
         self.baseline_settings = {
             "T_oil": self.points["T_oil"].to_numpy(float), "p_rail": self.points["p_rail"].to_numpy(float),
-            "coolant_flow": model.coolant_flow(self.points),
+            "coolant_flow": model.coolant_flow(self.points),       # given, else the pump's own k₂n [T18 Eq. 50]
             **{p.key: np.full(len(self.points), p.nominal) for p in self.design}}
         self.rail_requirement = self.limits.rail_requirement(spec, speed, self.points["load"].to_numpy(float))
         lim = self.limits
@@ -408,28 +403,18 @@ class LossOptimiser:
 
     def _model_call(self, settings: dict, factors, params=None):
         operating = {v: settings[v] for v in VARIABLES}
-        args, _ = self.model.arguments(self.points, self.traces, factors, params, **operating)
+        args, _ = self._driven.arguments(self.points, self.traces, factors, params, **operating)
         m = len(self.points)
         if backend.is_symbolic(factors, params, *operating.values()):
-            return self.model.mapped(m, symbolic=True).call({k: v if backend.is_symbolic(v) else ca.MX(ca.DM(v))
-                                              for k, v in args.items()})
-        return {k: np.asarray(v) for k, v in self.model.mapped(m)(**args).items()}
-
-    def _powers(self, out: dict, settings: dict):
-        """Component powers (6 × m) with the coolant flow applied to a mechanical pump (affinity law)."""
-        power = out["power"]
-        if not self.mechanical:
-            return power
-        cool = affinity_power(power[_COOLANT_ROW, :], settings["coolant_flow"], self.own_flow[None, :])
-        if backend.is_symbolic(cool):
-            return ca.vertcat(power[:_COOLANT_ROW, :], cool, power[_COOLANT_ROW + 1:, :])
-        return np.vstack([power[:_COOLANT_ROW], cool, power[_COOLANT_ROW + 1:]])
+            return self._driven.mapped(m, symbolic=True).call({k: v if backend.is_symbolic(v) else ca.MX(ca.DM(v))
+                                                               for k, v in args.items()})
+        return {k: np.asarray(v) for k, v in self._driven.mapped(m)(**args).items()}
 
     def _graph(self, x, factors):
         settings = self.settings_of(x)
         params = self.params_of(x)
         out = self._model_call(settings, factors, params)
-        objective = ca.mtimes(ca.sum1(self._powers(out, settings)), ca.DM(self.weights))
+        objective = ca.mtimes(ca.sum1(out["power"]), ca.DM(self.weights))
         g, groups, row = [], [], 0
         n, z = self.model.grid.n_samples, self.model.n_cylinders
         lim = self.limits
@@ -509,7 +494,7 @@ class LossOptimiser:
         factors = self.model.spec.calibration.vector() if factors is None else factors
         rows = {v: np.asarray(settings[v], float).reshape(1, -1) for v in VARIABLES}
         out = self._model_call(rows, np.asarray(factors, float), self._params_of_settings(settings))
-        return backend.finite(np.sum(self._powers(out, rows), axis=0).ravel(), "point losses")
+        return backend.finite(np.sum(out["power"], axis=0).ravel(), "point losses")
 
     def point_losses(self, settings: dict, factors=None) -> np.ndarray:
         """N_fr + N_a [W] per point at per-point SI ``settings`` (dict of (points,) arrays; design parameters

@@ -13,7 +13,8 @@ column (example)   required  meaning
                              an engine without coolant (``coolant_pump.mode = "none"``)
 ``p_rail_bar``     no        rail pressure (default: the engine's rail-pressure requirement); not
                              for an engine without a common rail (``fuel_pump.mode = "jerk"``)
-``coolant_flow_lpm`` no      coolant flow of an electric pump (default: the pump's own law)
+``coolant_flow_lpm`` no      coolant flow of an electric pump (default: k2·n [T18 Eq. 50]); for a
+                             mechanical pump only the optimiser's start flow (the model takes k2·n)
 ``p_boost_bar``    no        intake manifold pressure, absolute (pegs measured traces)
 ``tdc_recorded_deg`` no      recorded angle of the true firing TDC of a measured trace (`engine.tdc`)
 ``motoring``       no        true/false: a motored point (no fuel, no combustion); fuel = 0 is the
@@ -21,7 +22,8 @@ column (example)   required  meaning
 ``point_id``       no        a label (default: the row number)
 =================  ========  =============================================================
 
-Quantities that do not apply to the engine (no coolant, no rail) are NaN in the SI table.
+Quantities that do not apply to the engine (no coolant, no rail) are NaN in the SI table, and so is a
+mechanical pump's coolant flow that is not given.
 """
 
 from __future__ import annotations
@@ -29,6 +31,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .components.coolant_pump import mechanical_flow
 from .engine.pressure import fuel_for_load
 from .engine.spec import EngineSpec
 from .errors import DataError, SpecError
@@ -177,6 +180,9 @@ def _fill_defaults(table: pd.DataFrame, spec: EngineSpec) -> pd.DataFrame:
     for quantity, make in defaults.items():
         if quantity not in table:
             table[quantity] = not_applicable() if quantity in absent else make()
+    if spec.coolant_pump.mode == "electric":   # the flow reaches the pump: an empty cell is k2·n [T18 Eq. 50]
+        given = table["coolant_flow"].to_numpy(float)
+        table["coolant_flow"] = np.where(np.isnan(given), mechanical_flow(speed, spec.coolant_pump.k2), given)
     extra = [c for c in PASSED_THROUGH if c in table]
     return table[["point_id", "speed", "load", "fuel", "T_oil", "T_coolant", "p_rail", "coolant_flow", *extra]]
 

@@ -23,7 +23,7 @@ from scipy import stats
 from mechloss_casadi import calibration as cal
 from mechloss_casadi import virtual_bench as vb
 from mechloss_casadi.bench import BenchData, bench_from_frames, write_bench
-from mechloss_casadi.components.coolant_pump import CoolantPump, coolant_flow, coolant_pressure_drop
+from mechloss_casadi.components.coolant_pump import CoolantPump, coolant_pressure_drop, mechanical_flow
 from mechloss_casadi.components.fuel_pump import FuelPump, fuel_volume_flow_volume_control
 from mechloss_casadi.components.oil_pump import OilPump, oil_pressure_closed_form
 from mechloss_casadi.engine.spec import EngineSpec, load_engine, spec_to_toml
@@ -259,7 +259,7 @@ def test_coolant_pump_fit():
     spec = CoolantPump.from_table({})
     k1, k2 = 1.7 * spec.k1, 0.8 * spec.k2
     w = to_si(np.linspace(1000, 4000, 7), "rpm")
-    q = coolant_flow(w, k2)
+    q = mechanical_flow(w, k2)
     fit, fitted = cal.calibrate_coolant_pump(w, q, coolant_pressure_drop(q, k1), spec)
     assert fitted.k1 == pytest.approx(k1, rel=1e-8) and fitted.k2 == pytest.approx(k2, rel=1e-8)
     assert fit.status == "Solve_Succeeded"

@@ -273,3 +273,25 @@ def test_a_speed_where_the_piston_factor_is_not_positive_is_refused():
     assert model.evaluate(points.iloc[:1], factors=factors)["piston"].iloc[0] > 0
     with pytest.raises(DataError, match=r"point 1: piston factor k_pis = k1_pis \+ k2_pis·n = -0.2 <= 0 at 3000 rpm"):
         model.evaluate(points, factors=factors)
+
+
+def test_packing_reads_no_nan_and_the_variable_drive_takes_the_chosen_flow(case, model, spec):
+    """The mechanical pump's flow is its own k₂·n [T18 Eq. 50] whatever the points say; on the variable drive
+    the same pump takes the chosen flow: k_cool·k₁V̇³/η [T18 Eqs 48–49] (closed form) and nothing else moves.
+    A NaN in an input the model reads is refused naming the point."""
+    points, traces, factors, res = case
+    pump = spec.coolant_pump
+    own = pump.k2 * points["speed"].to_numpy()
+    np.testing.assert_allclose(model.input_row(points.assign(coolant_flow=1.0), "coolant_flow"), own, rtol=1e-15)
+    np.testing.assert_allclose(res["coolant_flow_used"], own, rtol=1e-15)
+    driven = model.with_variable_coolant_drive()
+    assert driven is model.with_variable_coolant_drive() and driven.takes_coolant_flow and not model.takes_coolant_flow
+    flow = np.array([0.5, 1.0, 2.0, 3.0]) * 1e-3
+    other = driven.evaluate(points.assign(coolant_flow=flow), traces, factors)
+    np.testing.assert_allclose(other["coolant_pump"], factors[4] * pump.k1 * flow**3 / pump.efficiency, rtol=1e-12)
+    rest = [c for c in COMPONENTS if c != "coolant_pump"]
+    np.testing.assert_array_equal(other[rest].to_numpy(), res[rest].to_numpy())
+    with pytest.raises(DataError, match=r"model input 'coolant_flow' of point 'n2000_l100'"):
+        driven.evaluate(points.assign(coolant_flow=[1e-3, np.nan, 1e-3, 1e-3]), traces, factors)
+    with pytest.raises(DataError, match=r"model input 'T_oil' of point 'n1000_l25'"):
+        model.evaluate(points.assign(T_oil=[np.nan, 380.0, 380.0, 380.0]), traces, factors)

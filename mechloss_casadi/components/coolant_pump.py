@@ -1,9 +1,12 @@
 """Coolant pump power [T18 §4.4, Eqs 48–51].
 
 N_cool = Δp·V̇/η [T18 Eq. 48] with the circuit law Δp = k₁·V̇² [T18 Eq. 49]. A mechanical (belt/gear
-driven) pump delivers V̇ = k₂·n [T18 Eq. 50], hence N_cool = k₁ k₂³ n³/η [T18 Eq. 51]; an electric pump's
-flow is an operating input (then only Eqs 48–49 apply and the power is electric, not crankshaft, power);
-an air-cooled engine has no coolant pump (``mode = "none"``: 0 W, no coolant flow, no coolant temperature).
+driven) pump delivers V̇ = k₂·n [T18 Eq. 50] (`mechanical_flow`), hence N_cool = k₁ k₂³ n³/η [T18 Eq. 51];
+an electric pump's flow is an operating input (then only Eqs 48–49 apply and the power is electric, not
+crankshaft, power); an air-cooled engine has no coolant pump (``mode = "none"``: 0 W, no coolant flow, no
+coolant temperature). The power always follows from a flow (`coolant_pump_power_from_flow`): the pump's own
+delivery, the electric pump's input, or — a mechanical pump on a variable drive (``driven``, the optimiser's
+coolant-flow variable) — a flow chosen for it.
 
 Table 6 gives k₁ = 5.14e-5 bar/(l/min)²; it is stored here as the circuit pressure drop at a reference
 flow (0.514 bar at 100 l/min), so the TOML keys carry known units and the attribute is SI.
@@ -54,8 +57,8 @@ class CoolantPump(Section):
         return self.circuit_dp / self.circuit_flow**2
 
 
-def coolant_flow(omega: Array, k2: Array) -> Array:
-    """Mechanical pump delivery V̇ [m³/s] = k₂·n [T18 Eq. 50]; ω [rad/s], k₂ [m³/s per rad/s]."""
+def mechanical_flow(omega: Array, k2: Array) -> Array:
+    """Delivery of a mechanical pump V̇ [m³/s] = k₂·n [T18 Eq. 50]; ω [rad/s], k₂ [m³/s per rad/s]."""
     return k2 * omega
 
 
@@ -69,12 +72,6 @@ def coolant_pump_power_from_flow(flow: Array, k1: Array, efficiency: Array) -> A
     return coolant_pressure_drop(flow, k1) * flow / efficiency
 
 
-def affinity_power(power: Array, flow: Array, own_flow: Array) -> Array:
-    """Power [W] of a pump driven to deliver ``flow`` instead of its own ``own_flow`` [m³/s] on the same
-    circuit: N·(V̇/V̇_own)³ (affinity law; N ∝ V̇³ by [T18 Eqs 48–49, 51])."""
-    return power * (flow / own_flow) ** 3
-
-
 def coolant_pump_power(omega: Array, spec: CoolantPump, flow: Array | None = None) -> Array:
     """N_cool [W] at crank speed ω [rad/s] (mechanical) or coolant flow V̇ [m³/s] (electric) [T18 Eq. 51];
     0 for mode 'none'."""
@@ -85,17 +82,18 @@ def coolant_pump_power(omega: Array, spec: CoolantPump, flow: Array | None = Non
     if (spec.mode == "electric") != (flow is not None):
         raise DataError(f"coolant_pump_power: give flow exactly when mode = 'electric' "
                         f"(mode is {spec.mode!r})")
-    flow = coolant_flow(omega, spec.k2) if flow is None else flow
+    flow = mechanical_flow(omega, spec.k2) if flow is None else flow
     power = coolant_pump_power_from_flow(flow, spec.k1, spec.efficiency)
     return power if backend.is_symbolic(power) else backend.finite(power, "coolant pump power")
 
 
-def coolant_pump_component(spec: CoolantPump, name: str = "coolant_pump") -> Component:
+def coolant_pump_component(spec: CoolantPump, name: str = "coolant_pump", driven: bool = False) -> Component:
     """Acausal component (explicit, no unknowns): flange ``shaft``; parameters ``k1`` [Pa s²/m⁶], ``k2``
-    [m³/rad], ``efficiency``; electric mode has the input ``flow`` [m³/s] instead of ``k2``. Outputs
-    ``dp`` [Pa], ``power`` [W], ``flow_used`` [m³/s] (both modes) and, mechanical only, ``flow``. The
-    flange loss power is N_cool in mechanical mode and 0 in electric mode (the electric pump is fed by
-    the alternator, see `components.auxiliaries`). Mode 'none' has no parameters and 0 for every output."""
+    [m³/rad], ``efficiency``; electric mode, and a mechanical pump on a variable drive (``driven``), have the
+    input ``flow`` [m³/s] instead of ``k2``. Outputs ``dp`` [Pa], ``power`` [W], ``flow_used`` [m³/s] (every
+    mode) and, mechanical on its own drive, ``flow``. The flange loss power is N_cool for a mechanical pump and 0 in
+    electric mode (the electric pump is fed by the alternator, see `components.auxiliaries`). Mode 'none'
+    has no parameters and 0 for every output."""
     c = Component(name)
     shaft = c.add_port(Flange("shaft"))
     if spec.mode == "none":
@@ -106,15 +104,17 @@ def coolant_pump_component(spec: CoolantPump, name: str = "coolant_pump") -> Com
     k1 = c.parameter("k1", spec.k1, unit="Pa s2/m6", lower=0.0,
                      description="circuit coefficient [T18 Eq. 49]")
     eta = c.parameter("efficiency", spec.efficiency, unit="1", lower=0.0, upper=1.0)
-    if spec.mode == "electric":
-        flow = c.input("flow", unit="m3/s", nominal=1e-3, description="coolant flow of the electric pump")
+    if spec.mode == "electric" or driven:
+        flow = c.input("flow", unit="m3/s", nominal=1e-3,
+                       description="coolant flow of the electric pump" if spec.mode == "electric" else
+                       "coolant flow of the mechanical pump on a variable drive")
     else:
         k2 = c.parameter("k2", spec.k2, unit="m3/rad", lower=0.0, nominal=1e-5,
                          description="delivery per crank angle [T18 Eq. 50]")
-        flow = coolant_flow(shaft.speed, k2)
+        flow = mechanical_flow(shaft.speed, k2)
     power = coolant_pump_power_from_flow(flow, k1, eta)
     shaft.power = power if spec.mode == "mechanical" else 0.0
-    if spec.mode == "mechanical":
+    if spec.mode == "mechanical" and not driven:
         c.output("flow", flow, unit="m3/s", description="pump delivery [T18 Eq. 50]")
     c.output("flow_used", flow, unit="m3/s", description="coolant flow in either mode")
     c.output("dp", coolant_pressure_drop(flow, k1), unit="Pa")
