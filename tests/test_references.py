@@ -1,5 +1,6 @@
 """Every cross-reference in code, data and docs points into the repository: `docs/design.md §N` to a section
-that exists, `docs/errata.md #N` to an item of the errata tables, and nothing to a document outside."""
+that exists, `docs/errata.md #N` to an item of the errata tables, a relative markdown link to a file (and
+heading) that exists, a backticked repository path to a file, and nothing to a document outside."""
 
 import re
 from pathlib import Path
@@ -62,3 +63,46 @@ def test_the_checks_can_fail():
     assert DESIGN_REF.findall(f"see {design} §99") == ["§99"] and "§99" not in _design_sections()
     assert ERRATA_REF.findall(f"{errata} #7, #N999") == ["#7, #N999"] and "#N999" not in _errata_items()
     assert OUTSIDE.search("DESIGN " + "§6 item 3") and OUTSIDE.search("see ../" + "shared/x")
+
+
+#: a relative markdown link ``[text](target)`` and a backticked repository path (`mechloss_casadi/channels.py`)
+LINK = re.compile(r"\]\(([^)\s]+)\)")
+REPO_PATH = re.compile(r"`((?:mechloss_casadi|tests|docs|examples|benchmarks|tools|problems)/[\w/.\-]+\."
+                       r"(?:py|md|toml|csv|c|h))`")
+
+
+def _anchors(text: str) -> set[str]:
+    """GitHub's heading anchors of a markdown text (lower case, punctuation dropped, spaces as hyphens)."""
+    return {re.sub(r"[^\w\- ]", "", m.strip().lower()).replace(" ", "-")
+            for m in re.findall(r"^#+ (.*)$", text, re.MULTILINE)}
+
+
+def _leads_nowhere(dest: Path, anchor: str) -> bool:
+    if not dest.exists():
+        return True
+    return bool(anchor) and dest.suffix == ".md" and anchor not in _anchors(dest.read_text(encoding="utf-8"))
+
+
+def _dangling_links(name: str, text: str) -> list[tuple[str, str]]:
+    bad = []
+    for target in LINK.findall(text):
+        if re.match(r"[a-z]+:", target):                       # http:, https:, mailto:
+            continue
+        path, _, anchor = target.partition("#")
+        if _leads_nowhere((ROOT / name).parent / path if path else ROOT / name, anchor):
+            bad.append((name, target))
+    return bad + [(name, p) for p in REPO_PATH.findall(text) if not (ROOT / p).exists()]
+
+
+def test_markdown_links_and_repository_paths_lead_somewhere(texts):
+    """Every relative link of the docs (file and heading anchor) and every backticked repository path exists."""
+    bad = [item for name, text in texts.items() if name.endswith(".md") for item in _dangling_links(name, text)]
+    assert not bad, f"links or paths that lead nowhere: {bad}"
+
+
+def test_the_link_check_can_fail():
+    assert _dangling_links("docs/x.md", "see [spec](spec.md#no-such-heading)") == \
+        [("docs/x.md", "spec.md#no-such-heading")]
+    assert _dangling_links("docs/x.md", "[a](nowhere.md) and `mechloss_casadi/nowhere.py`") == \
+        [("docs/x.md", "nowhere.md"), ("docs/x.md", "mechloss_casadi/nowhere.py")]
+    assert _dangling_links("docs/x.md", "[s](spec.md#operating-points-and-bench-channels) [w](https://x.org)") == []
