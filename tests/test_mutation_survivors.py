@@ -311,17 +311,20 @@ def test_a_ring_force_below_one_newton_set_in_si_is_valid_eq_7():
         dataclasses.replace(ring, tangential_force=0.0)
 
 
-def test_coolant_affinity_power_is_eq_51_at_the_new_flow():
-    # a mechanical pump driven to V̇ on the same circuit: N = k₁V̇³/η [T18 Eqs 48–49, 51] from N_own at V̇_own
-    from mechloss_casadi.components.coolant_pump import affinity_power
+def test_coolant_pump_on_a_variable_drive_is_eq_51_at_the_chosen_flow():
+    # a mechanical pump driven to V̇ on the same circuit (the optimiser's coolant-flow variable, which replaced
+    # the affinity rescaling N_own·(V̇/V̇_own)³): N = k₁V̇³/η [T18 Eqs 48–49, 51], taken from the crankshaft
+    from mechloss_casadi.acausal import System
 
     pump = CoolantPump.from_table({})
-    own, flow = 1.5e-3, np.array([0.5e-3, 2.2e-3])                      # m³/s
     hand = lambda q: pump.k1 * q**3 / pump.efficiency  # noqa: E731
-    np.testing.assert_allclose(affinity_power(hand(own), flow, own), hand(flow), rtol=1e-12)
-    x = ca.SX.sym("q")
-    assert float(ca.Function("f", [x], [affinity_power(hand(own), x, own)])(2.2e-3)) == pytest.approx(
-        hand(2.2e-3), rel=1e-12)
+    c = coolant_pump_component(pump, driven=True)
+    assert sorted(s.name for s in c.of_role("parameter")) == ["efficiency", "k1"]
+    f = System("c", [c]).to_function("cool")
+    for flow in (0.5e-3, 2.2e-3):
+        out = f(coolant_pump__flow=flow, coolant_pump__shaft__speed=300.0)      # the speed does not enter
+        assert float(out["coolant_pump__power"]) == pytest.approx(hand(flow), rel=1e-12)
+        assert float(out["coolant_pump__shaft__power"]) == pytest.approx(hand(flow), rel=1e-12)
 
 
 @pytest.mark.parametrize(("mode", "key"), [("volume_control", "k1"), ("volume_control", "k2"),
