@@ -177,6 +177,7 @@ class EngineLossModel:
         if self._variable_drive is None:
             driven = object.__new__(EngineLossModel)
             driven._build(self.spec, self.options, [p.key for p in self.free], driven_coolant_pump=True)
+            driven.compiled = self.compiled
             self._variable_drive = driven
         return self._variable_drive
 
