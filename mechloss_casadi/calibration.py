@@ -49,6 +49,7 @@ import pandas as pd
 from scipy import stats
 
 from .bench import BenchData, distinct_points, validate_for_calibration
+from .channels import MODEL_INPUTS
 from .components.coolant_pump import CoolantPump
 from .components.fuel_pump import FuelPump, fuel_volume_flow_volume_control
 from .components.oil_pump import OilPump, gallery_pressure_drop, oil_flow
@@ -69,7 +70,7 @@ FITS: tuple[str, ...] = ("auto", "all", "overall", "k_pis")
 #: name of the one overall friction factor of the "overall" fit
 OVERALL = "friction_scale"
 #: measured point channels that are also model inputs (their uncertainty enters through ∂ŷ/∂u)
-MODEL_INPUT_CHANNELS: tuple[str, ...] = ("speed", "fuel", "T_oil", "T_coolant", "p_rail")
+MODEL_INPUT_CHANNELS: tuple[str, ...] = MODEL_INPUTS[:5]   # the coolant flow only for an electric pump
 
 
 class CalibrationWarning(UserWarning):

@@ -34,6 +34,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
+from .channels import CHANNELS
 from .engine.factors import FACTOR_NAMES, CalibrationFactors
 from .engine.spec import EngineSpec
 from .engine.traces import TRACE_NAMES
@@ -43,15 +44,12 @@ from .model import COMPONENTS, POINT_INPUTS, RESIDUAL_TOL, EngineLossModel, Mode
 from .points import reference_map
 from .report import check_file_target, check_target, results_file, results_folder
 
-#: Operating-point vector of the C API (input 0), in this order: name, unit, meaning.
-POINT_DOC: tuple[tuple[str, str, str], ...] = (
-    ("speed", "rad/s", "crankshaft speed (> 0)"),
-    ("fuel", "kg/s", "fuel mass flow of the engine (> 0)"),
-    ("T_oil", "K", "oil temperature (> 0)"),
-    ("T_coolant", "K", "coolant temperature (> 0)"),
-    ("p_rail", "Pa", "common-rail pressure (>= 0)"),
-    ("coolant_flow", "m^3/s", "coolant flow of an electric pump (>= 0; unused by a mechanical pump: pass 0)"),
-)
+_POINT_NOTES = {"coolant_flow": "; an electric pump's flow, unused by a mechanical pump: pass 0"}
+#: Operating-point vector of the C API (input 0), in this order: name, unit, meaning with the accepted range
+#: (the channel vocabulary `channels.CHANNELS`; the C entry points refuse a value outside it).
+POINT_DOC: tuple[tuple[str, str, str], ...] = tuple(
+    (name, CHANNELS[name].si_unit, f"{CHANNELS[name].doc} ({CHANNELS[name].low:g} to {CHANNELS[name].high:g}"
+     f"{_POINT_NOTES.get(name, '')})") for name in POINT_INPUTS)
 
 
 def point_doc(spec: EngineSpec) -> tuple[tuple[str, str, str], ...]:
@@ -368,8 +366,8 @@ class _Api:
 
     def source(self) -> str:
         P, p = self.macro_prefix, self.prefix
-        checks = [f"  if (!({(_FINITE if name in self.absent else _C_CHECKS[name]).format(x=f'point[{i}]')})) "
-                  f"return {P}_ERR_INPUT;" for i, (name, _, _) in enumerate(POINT_DOC)]
+        checks = [f"  if (!({_c_check(name, f'point[{i}]', name in self.absent)})) return {P}_ERR_INPUT;"
+                  for i, (name, _, _) in enumerate(POINT_DOC)]
         messages = "\n".join(f'    case {P}_{name}: return "{doc}";' for name, _, doc in STATUS)
         rows = ", ".join(str(port.shape[0]) for port in self.jac)
         out_sizes = ", ".join(str(port.size) for port in self.losses)
@@ -468,10 +466,12 @@ def _c_string(text: str) -> str:
     return '"' + text.replace("\\", "\\\\").replace('"', '\\"') + '"'
 
 
-#: C conditions on the operating-point entries (``x`` stands for the entry).
-_POSITIVE, _NON_NEGATIVE, _FINITE = "isfinite({x}) && {x} > 0.0", "isfinite({x}) && {x} >= 0.0", "isfinite({x})"
-_C_CHECKS = {"speed": _POSITIVE, "fuel": _POSITIVE, "T_oil": _POSITIVE, "T_coolant": _POSITIVE,
-             "p_rail": _NON_NEGATIVE, "coolant_flow": _NON_NEGATIVE}
+def _c_check(name: str, x: str, absent: bool = False) -> str:
+    """C condition that operating-point entry ``x`` is finite and inside the vocabulary's physical range of
+    channel ``name`` (`channels.CHANNELS`; fuel = 0 is a motored point); an input the engine does not have
+    (``absent``) only finite."""
+    channel = CHANNELS[name]
+    return f"isfinite({x})" if absent else f"isfinite({x}) && {x} >= {channel.low!r} && {x} <= {channel.high!r}"
 
 
 # ------------------------------------------------------------------------------------------ FMU

@@ -34,6 +34,7 @@ import pandas as pd
 from . import backend, parameters
 from . import compiled as compiled_mod
 from .acausal import Component, Flange, System, connect
+from .channels import MODEL_INPUTS, check_si
 from .components.auxiliaries import AUXILIARIES, auxiliary_component
 from .components.bearings import bearing_component
 from .components.coolant_pump import coolant_pump_component, mechanical_flow
@@ -53,7 +54,8 @@ from .errors import DataError, SolverError, SpecError
 COMPONENTS: tuple[str, ...] = ("piston", "bearings", "valvetrain", "coolant_pump", "oil_pump", "fuel_pump",
                                *AUXILIARIES)
 FRICTION: tuple[str, ...] = COMPONENTS[:3]
-POINT_INPUTS: tuple[str, ...] = ("speed", "fuel", "T_oil", "T_coolant", "p_rail", "coolant_flow")
+#: Operating inputs in the order of the C API's point vector (the channels of `channels.CHANNELS`).
+POINT_INPUTS: tuple[str, ...] = MODEL_INPUTS
 #: Points per evaluated chunk: bounds the memory of long maps (traces ≈ 70 kB per point at 720 × 4 samples; with
 #: the blow-by shooting's work arrays ≈ 1.3 MB per point of a chunk). Measured at 720 × 4 (512 points, compiled):
 #: peak RSS 593 MB with 256, 440 MB with 128, 378 MB with 64; CPU per point 24.5, 21.4, 22.9 ms.
@@ -244,8 +246,10 @@ class EngineLossModel:
         row of 7 per point. ``params``: SI values of the free parameters (`free` order; default: the spec's),
         or one row per point. ``threads``: threads of the map over points (1: serial, e.g. inside a worker).
         Long maps are evaluated ``chunk_size`` points at a time (traces made per chunk, memory bounded by the
-        chunk); ``progress`` gets one line per chunk.
+        chunk); ``progress`` gets one line per chunk. The inputs are checked against the channel vocabulary
+        (`channels.CHANNELS`: physical range; fuel = 0 is a motored point) and by `input_row`.
         """
+        check_si(points, POINT_INPUTS, "model input")
         m = len(points)
         if m <= chunk_size:
             return self._evaluate_chunk(points, traces, factors, params, threads)

@@ -45,6 +45,7 @@ import numpy as np
 import pandas as pd
 
 from . import backend
+from .channels import file_range
 from .components.auxiliaries import AUXILIARIES
 from .engine.factors import FACTOR_NAMES
 from .errors import DataError, SolverError, SpecError
@@ -92,10 +93,12 @@ class OptimisationLimits(Section):
 
     table = "limits"
 
-    T_oil_min: float = param("T_oil_min_degC", 80.0, gt=-40.0, lt=180.0, doc="lowest oil temperature",
+    T_oil_min: float = param("T_oil_min_degC", 80.0, gt=-40.0, lt=180.0, plausible=file_range("T_oil", "degC"),
+                             doc="lowest oil temperature",
                              source="assumption: below ~80 °C sump oil accumulates water and fuel from "
                                     "blow-by condensate (thermostat opening of current oil coolers 80-90 °C)")
-    T_oil_max: float = param("T_oil_max_degC", 130.0, gt=-40.0, lt=180.0, doc="highest oil temperature",
+    T_oil_max: float = param("T_oil_max_degC", 130.0, gt=-40.0, lt=180.0, plausible=file_range("T_oil", "degC"),
+                             doc="highest oil temperature",
                              source="assumption: sustained sump limit of ACEA C-class 5W-30 oils (oxidation "
                                     "rate doubles per ~10 K); T18 Table 3 runs up to 120 °C")
     rod_film_min: float = param("rod_film_min_um", 0.5, gt=0.0, doc="minimum rod-bearing film h(α)",
@@ -120,18 +123,22 @@ class OptimisationLimits(Section):
     coolant_cp: float = param("coolant_cp_J_per_kg_K", 3500.0, gt=0.0, doc="coolant heat capacity c_p "
                               "[J/(kg K)]", source="50 % ethylene glycol at 85 °C, ASHRAE Handbook "
                                                    "Fundamentals 2017 ch. 31")
-    coolant_flow_min: float = param("coolant_flow_min_lpm", 2.0, gt=0.0, doc="lowest pump flow",
+    coolant_flow_min: float = param("coolant_flow_min_lpm", 2.0, gt=0.0, plausible=file_range("coolant_flow", "lpm"),
+                                    doc="lowest pump flow",
                                     source="assumption: electric pump minimum speed")
-    coolant_flow_max: float = param("coolant_flow_max_lpm", 200.0, gt=0.0, doc="highest pump flow",
+    coolant_flow_max: float = param("coolant_flow_max_lpm", 200.0, gt=0.0, plausible=file_range("coolant_flow", "lpm"),
+                                    doc="highest pump flow",
                                     source="assumption: 1.6 l engine mechanical pump at 4000 rpm ≈ 220 l/min "
                                            "(T18 Table 6 k2)")
-    p_rail_max: float = param("p_rail_max_bar", 1800.0, gt=0.0, doc="highest rail pressure",
+    p_rail_max: float = param("p_rail_max_bar", 1800.0, gt=0.0, plausible=file_range("p_rail", "bar"),
+                              doc="highest rail pressure",
                               source="assumption: Bosch CRS2 pump rating for the DV6 family")
     rail_speeds: tuple[float, ...] | None = param("rail_table_speeds_rpm", None, gt=0.0,
+                                                  plausible=file_range("speed", "rpm"),
                                                   doc="speeds of a user rail-requirement table (optional)")
     rail_loads: tuple[float, ...] | None = param("rail_table_loads_pct", None, ge=0.0,
                                                  doc="loads of the rail-requirement table")
-    rail_table: tuple[float, ...] | None = param("rail_table_bar", None, gt=0.0,
+    rail_table: tuple[float, ...] | None = param("rail_table_bar", None, gt=0.0, plausible=file_range("p_rail", "bar"),
                                                  doc="requirement, row-major speeds × loads; absent: "
                                                      "operation.rail_pressure of the engine spec")
 

@@ -31,84 +31,47 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from .channels import POINT_ID, read_columns, read_ids
 from .components.coolant_pump import mechanical_flow
 from .engine.pressure import fuel_for_load
 from .engine.spec import EngineSpec
-from .errors import DataError, SpecError
+from .errors import DataError
 from .files import read_csv
-from .units import UNIT_WORDS, dimension, split_unit, to_si
 
-#: SI column name → (allowed physical minimum, maximum) used to validate a row (SI units).
-RANGES: dict[str, tuple[float, float]] = {
-    "speed": (1.0, 1500.0),             # rad/s: ~10 to ~14 300 rpm
-    "load": (0.0, 1.0),                 # fraction of full-load fuel (the synthetic traces need <= 1)
-    "fuel": (0.0, 0.1),                 # kg/s
-    "T_oil": (233.15, 453.15),          # -40 to 180 degC
-    "T_coolant": (233.15, 403.15),
-    "p_rail": (1e5, 3.5e8),
-    "coolant_flow": (0.0, 0.01),        # m3/s (600 l/min)
-    "p_boost": (1e4, 1e7),              # Pa absolute: 0.1-100 bar
-    "tdc_recorded": (-4.0 * np.pi, 4.0 * np.pi),   # rad: within one cycle either way
-}
-#: physical dimension (`units.DIMENSIONS`) of each quantity, and an example column for messages
-DIMENSION_OF: dict[str, str] = {"speed": "rotational speed", "load": "fraction", "fuel": "mass flow",
-                                "T_oil": "temperature", "T_coolant": "temperature", "p_rail": "pressure",
-                                "coolant_flow": "volume flow", "p_boost": "pressure", "tdc_recorded": "angle"}
-EXAMPLE_COLUMN: dict[str, str] = {"speed": "speed_rpm", "load": "load_pct", "fuel": "fuel_g_per_s",
-                                  "T_oil": "T_oil_degC", "T_coolant": "T_coolant_degC", "p_rail": "p_rail_bar",
-                                  "coolant_flow": "coolant_flow_lpm", "p_boost": "p_boost_bar",
-                                  "tdc_recorded": "tdc_recorded_deg"}
+#: channels of a points table (declared in `channels.CHANNELS`: units, physical range, meaning)
+POINT_CHANNELS: tuple[str, ...] = ("speed", "load", "fuel", "T_oil", "T_coolant", "p_rail", "coolant_flow",
+                                   "p_boost", "tdc_recorded")
+#: channels whose cells may be empty (an electric pump's flow: k2·n; a mechanical pump's: its own delivery)
+MAY_BE_EMPTY = ("coolant_flow",)
 #: optional columns passed through to the SI table for the measured-trace reader
 PASSED_THROUGH = ("p_boost", "tdc_recorded")
-OPTIONAL_TEXT = ("point_id", "motoring")
+MOTORING = "motoring"
 
 
-def points_from_frame(frame: pd.DataFrame, spec: EngineSpec) -> pd.DataFrame:
+def points_from_frame(frame: pd.DataFrame, spec: EngineSpec, where: str = "operating points") -> pd.DataFrame:
     """Validate a points table (units in column names) and return SI columns with defaults filled in.
 
     Output columns: point_id, speed [rad/s], load [-], fuel [kg/s], T_oil [K], T_coolant [K], p_rail [Pa],
     coolant_flow [m³/s] (NaN where the pump's own law applies), and p_boost [Pa], tdc_recorded [rad] if given.
-    Errors name the row and the column.
+    Errors name the row and the column (`channels.read_columns`: unit, physical range, probable unit slip).
     """
-    if frame.empty:
-        raise DataError("operating points: the table has no rows")
-    out = pd.DataFrame(index=frame.index)
-    for column in frame.columns:
-        if column in OPTIONAL_TEXT:
-            continue
-        try:
-            quantity, unit = split_unit(str(column))
-        except SpecError as exc:
-            raise DataError(f"operating points: column {column!r}: {exc}") from None
-        if quantity not in RANGES:
-            raise DataError(f"operating points: unknown column {column!r}; known quantities: {sorted(RANGES)}")
-        expected = DIMENSION_OF[quantity]
-        if dimension(unit) != expected:
-            raise DataError(f"operating points: column {column!r}: {UNIT_WORDS.get(unit, unit)} is not a unit of "
-                            f"{expected} ({unit} measures {dimension(unit)}); e.g. {EXAMPLE_COLUMN[quantity]}")
-        if quantity in out:
-            raise DataError(f"operating points: quantity {quantity!r} given twice (column {column!r})")
-        values = pd.to_numeric(frame[column], errors="coerce")
-        for row, (raw, value) in enumerate(zip(frame[column], values, strict=True)):
-            if not np.isfinite(value) and not (quantity == "coolant_flow" and pd.isna(raw)):
-                raise DataError(f"operating points: row {row}, column {column!r}: {raw!r} is not a number")
-        out[quantity] = to_si(values.to_numpy(dtype=float), unit)
+    ids = read_ids(frame, where, required=False)
+    columns, _ = read_columns(frame, where, POINT_CHANNELS, ids=ids, skip=(POINT_ID, MOTORING))
+    for name, values in columns.items():
+        empty = np.flatnonzero(np.isnan(values))
+        if empty.size and name not in MAY_BE_EMPTY:
+            column = next(c for c in frame.columns if str(c).startswith(name + "_"))
+            raise DataError(f"{where}, row {int(empty[0])}, column {column!r}: empty cell (a number is needed)")
+    out = pd.DataFrame(columns, index=range(len(frame)))
     _check_applicable(out, spec)
-    if "motoring" in frame:
-        _apply_motoring(out, frame["motoring"])
+    if MOTORING in frame:
+        _apply_motoring(out, frame[MOTORING])
     if "speed" not in out:
-        raise DataError("operating points: missing column 'speed_rpm' (crank speed)")
+        raise DataError(f"{where}: missing column 'speed_rpm' (crank speed)")
     if "load" not in out and "fuel" not in out:
-        raise DataError("operating points: need 'load_pct' or a fuel flow column such as 'fuel_g_per_s'")
-    out.insert(0, "point_id", frame["point_id"].astype(str) if "point_id" in frame else
-               [str(i) for i in range(len(frame))])
-    repeated = out["point_id"][out["point_id"].duplicated()].unique().tolist()
-    if repeated:
-        rows = np.flatnonzero(out["point_id"].isin(repeated)).tolist()
-        raise DataError(f"operating points: column 'point_id': {', '.join(map(repr, repeated))} given more than once "
-                        f"(rows {rows}); each point needs its own id")
-    _check_ranges(out)
-    return _fill_defaults(out.reset_index(drop=True), spec)
+        raise DataError(f"{where}: need 'load_pct' or a fuel flow column such as 'fuel_g_per_s'")
+    out.insert(0, POINT_ID, ids if ids is not None else [str(i) for i in range(len(frame))])
+    return _fill_defaults(out, spec)
 
 
 def _check_applicable(table: pd.DataFrame, spec: EngineSpec) -> None:
@@ -143,18 +106,6 @@ def _apply_motoring(table: pd.DataFrame, column: pd.Series) -> None:
         table["fuel"] = 0.0
 
 
-def _check_ranges(table: pd.DataFrame) -> None:
-    for quantity, (low, high) in RANGES.items():
-        if quantity not in table:
-            continue
-        values = table[quantity].to_numpy()
-        bad = np.nonzero(~np.isnan(values) & ((values < low) | (values > high)))[0]
-        if bad.size:
-            row = int(bad[0])
-            raise DataError(f"operating points: row {row} (point {table['point_id'].iloc[row]}), {quantity} = "
-                            f"{values[row]:.6g} (SI) outside the physical range [{low:g}, {high:g}]")
-
-
 def _fill_defaults(table: pd.DataFrame, spec: EngineSpec) -> pd.DataFrame:
     geom, op = spec.geometry, spec.operation
     speed = table["speed"].to_numpy()
@@ -184,7 +135,7 @@ def _fill_defaults(table: pd.DataFrame, spec: EngineSpec) -> pd.DataFrame:
         given = table["coolant_flow"].to_numpy(float)
         table["coolant_flow"] = np.where(np.isnan(given), mechanical_flow(speed, spec.coolant_pump.k2), given)
     extra = [c for c in PASSED_THROUGH if c in table]
-    return table[["point_id", "speed", "load", "fuel", "T_oil", "T_coolant", "p_rail", "coolant_flow", *extra]]
+    return table[[POINT_ID, "speed", "load", "fuel", "T_oil", "T_coolant", "p_rail", "coolant_flow", *extra]]
 
 
 def reference_map(spec: EngineSpec) -> pd.DataFrame:
@@ -199,4 +150,4 @@ def reference_map(spec: EngineSpec) -> pd.DataFrame:
 
 def read_points(path, spec: EngineSpec) -> pd.DataFrame:
     """A points CSV (units in the column names) → the SI points table of `points_from_frame`."""
-    return points_from_frame(read_csv(path, "points CSV"), spec)
+    return points_from_frame(read_csv(path, "points CSV"), spec, f"points CSV {path}")

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from .channels import file_range
 from .errors import SpecError
 from .files import read_toml
 from .optimisation import VARIABLES, OptimisationLimits
@@ -70,7 +71,8 @@ class PointsSection(Section):
 
     ids: tuple[str, ...] | None = param("ids", None, doc="point ids of the reference map (e.g. 'n2500_l25'); "
                                         "['all'] for the whole map")
-    speeds: tuple[float, ...] | None = param("speeds_rpm", None, gt=0.0, doc="speeds of explicit points")
+    speeds: tuple[float, ...] | None = param("speeds_rpm", None, gt=0.0, plausible=file_range("speed", "rpm"),
+                                        doc="speeds of explicit points")
     loads: tuple[float, ...] | None = param("loads_pct", None, gt=0.0, le=100.0, doc="loads of explicit points")
     weights: tuple[float, ...] | None = param("weights", None, ge=0.0, doc="objective weights (default 1)")
     weighting_source: str = param("weighting_source", "", doc="where the weights come from")

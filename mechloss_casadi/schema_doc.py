@@ -13,6 +13,7 @@ import sys
 from dataclasses import MISSING
 from pathlib import Path
 
+from .channels import CHANNELS, P_CYL
 from .engine.spec import BUILTIN_ENGINES, EXTENDS, EngineSpec
 from .schema import bounds_text, key_unit, leaf_keys, plausible_text
 from .units import SLIP_UNITS, UNIT_WORDS
@@ -66,6 +67,22 @@ def _kind(meta: dict) -> str:
     return "state" if meta["unless"] is None else f"state (or {meta['unless']})"
 
 
+def _channel_lines() -> list[str]:
+    """The channel vocabulary (`channels.CHANNELS`) as a table: what points and bench files may hold."""
+    lines = ["", "## Operating points and bench channels", "",
+             "Columns of a points CSV (`mechloss evaluate --points`) and of a bench `points.csv` carry the unit "
+             "in their name (`speed_rpm`); the accepted units and the physical range come from the one channel "
+             "vocabulary `mechloss_casadi/channels.py`, which every reader, the model's input check and the C "
+             "API's checks read. A value outside the range is refused with its row, column and the probable "
+             "unit slip. An engine without coolant or common rail has no `T_coolant` / `p_rail` channel.", "",
+             "| channel | file units | SI unit | physical range | 0 allowed | meaning |", "|---|---|---|---|---|---|"]
+    for c in (*CHANNELS.values(), P_CYL):
+        cells = (c.name, ", ".join(c.units), c.si_unit, c.range_text(c.units[0]),
+                 "yes" if c.zero_allowed else "no", c.doc)
+        lines.append("| " + " | ".join(_cell(x) for x in cells) + " |")
+    return lines
+
+
 def spec_markdown() -> str:
     """The whole ``docs/spec.md`` text."""
     lines, table = [_INTRO], None
@@ -81,7 +98,7 @@ def spec_markdown() -> str:
         cells = (meta["key"], key_unit(meta["key"]) or "-", _default_text(meta["default"]), _kind(meta),
                  allowed or "—", plausible_text(meta) or "—", meta["doc"], meta["source"])
         lines.append("| " + " | ".join(_cell(c) for c in cells) + " |")
-    return "\n".join(lines) + "\n"
+    return "\n".join(lines + _channel_lines()) + "\n"
 
 
 def main(argv: list[str] | None = None) -> int:

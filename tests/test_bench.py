@@ -169,7 +169,7 @@ def test_bad_column_names_raise(column, needle):
     (lambda p: p.drop(columns="T_oil_degC"), r"missing required column\(s\) \['T_oil_degC'\]"),
     (lambda p: p.assign(point_id=["a", "a", "b"]), "duplicate point_id"),
     (lambda p: p.assign(torque_Nm=["100", "1O5", "110"]), r"point 'p2', column 'torque_Nm': '1O5'"),
-    (lambda p: p.assign(speed_rpm=[1500.0, -2000.0, 3000.0]), r"point 'p2', channel 'speed'"),
+    (lambda p: p.assign(speed_rpm=[1500.0, -2000.0, 3000.0]), r"point 'p2', column 'speed_rpm' = -2000: crank"),
     (lambda p: p.assign(fuel_g_per_s=1.0), "channel 'fuel' given twice"),
 ])
 def test_bad_points_raise(change, needle):

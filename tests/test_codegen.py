@@ -209,19 +209,21 @@ def test_c_api_refuses_bad_input_with_documented_status(entry, compiled, referen
         assert status(*good[:k], None, *good[k + 1:]) == "ERR_NULL", k
     assert status(*good, n_w=sizes["W"] - 1) == "ERR_WORK"
     assert status(*good, n_iw=sizes["IW"] - 1) == "ERR_WORK"
-    for j, bad in ((0, -1.0), (1, 0.0), (2, np.inf), (3, np.nan), (4, -1.0), (5, -1e-3)):
+    for j, bad in ((0, -1.0), (0, 1e-3), (1, -1e-6), (2, np.inf), (3, np.nan), (4, -1.0), (5, -1e-3)):
         point = good[0].copy()
-        point[j] = bad
+        point[j] = bad                  # outside the channel vocabulary's range (channels.CHANNELS) or not finite
         assert status(point, *good[1:]) == "ERR_INPUT", j
+    motored = good[0].copy()
+    motored[1] = 0.0                    # fuel = 0: a motored point, inside the vocabulary's range
+    assert status(motored, *good[1:]) == "OK"
     for k in (1, 2, 3):
         trace = good[k].copy()
         trace[7, k] = np.nan if k == 1 else 0.0
         assert status(*good[:k], trace, *good[k + 1:]) == "ERR_INPUT", k
     assert status(*good, np.full(7, np.nan)) == "ERR_INPUT"
     if entry == "evaluate":   # (the Jacobian entry runs the same check after each tangent)
-        slow = good[0].copy()
-        slow[0] = 1e-3        # passes the input check, but the model's oil circuit gives NaN there: refused
-        assert status(slow, *good[1:]) == "ERR_NONFINITE"
+        huge = good[1] * 1e300  # finite and positive, passes the check, but the powers overflow: refused
+        assert status(good[0], huge, *good[2:]) == "ERR_NONFINITE"
         assert "NaN" in model_c.status_message(STATUS_CODE["ERR_NONFINITE"])
 
 

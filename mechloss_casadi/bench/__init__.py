@@ -1,17 +1,17 @@
 """Test-bench data: data model (`data`), readers (`read`), writer (`write`), MDF4 input (`mdf`) and the
-experimental N_fr + N_a (`experimental`); the layout is described in docs/bench_data.md."""
+experimental N_fr + N_a (`experimental`); the layout is described in docs/bench_data.md. The channels (units,
+physical ranges, default uncertainties) are those of the one vocabulary `channels.CHANNELS`."""
 
+from ..channels import CHANNELS, P_CYL, POINT_ID, Channel
 from .data import (
     ANGLE,
-    CHANNELS,
+    BENCH_CHANNELS,
     COMMENT,
     CYCLE,
     CYLINDER,
-    P_CYL,
-    POINT_ID,
     PRESSURE,
+    REQUIRED,
     BenchData,
-    Channel,
     Sigma,
     distinct_points,
     parse_uncertainty,
@@ -24,6 +24,7 @@ from .write import write_bench
 
 __all__ = [
     "ANGLE",
+    "BENCH_CHANNELS",
     "CHANNELS",
     "COMMENT",
     "CYCLE",
@@ -32,6 +33,7 @@ __all__ = [
     "POINT_ID",
     "PRESSURE",
     "P_CYL",
+    "REQUIRED",
     "BenchData",
     "Channel",
     "Sigma",

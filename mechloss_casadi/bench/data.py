@@ -21,13 +21,13 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
+from ..channels import CHANNELS, P_CYL, POINT_ID, Channel, split_column
 from ..cycle import CycleGrid
 from ..engine.kinematics import Geometry
 from ..errors import DataError, SpecError
-from ..units import UNITS, split_unit
+from ..units import UNITS
 from . import experimental
 
-POINT_ID = "point_id"
 COMMENT = "comment"
 CYLINDER = "cylinder"
 CYCLE = "cycle"
@@ -35,52 +35,15 @@ ANGLE = "crank_angle_degCA"
 PRESSURE = "p_cyl"
 
 
-@dataclass(frozen=True)
-class Channel:
-    """One measured channel: SI column name, the units a file may use (first = written), its role."""
-
-    name: str
-    units: tuple[str, ...]
-    required: bool
-    doc: str
-    sigma: tuple[float, str] | None = None  #: default 1-sigma (value, unit; 'pct' = relative)
-    sigma_source: str = ""
-
-
-_T2 = "[T18] Table 2 instrument accuracy, read as 1-sigma (assumption)"
-_PRESSURES = ("bar", "kPa", "MPa", "Pa")
-
-#: the public contract of points.csv: SI column name -> channel description
-CHANNELS: dict[str, Channel] = {c.name: c for c in (
-    Channel("speed", ("rpm", "rad_per_s"), True, "crank speed ω [rad/s]", (2.0, "rpm"), _T2),
-    Channel("torque", ("Nm",), True, "brake torque M_e [N·m] (negative when motored)", (0.5, "Nm"), _T2),
-    Channel("fuel", ("g_per_s", "kg_per_h", "kg_per_s"), True, "fuel mass flow [kg/s]", (0.2, "pct"), _T2),
-    Channel("T_oil", ("degC", "K"), True, "oil temperature in the main gallery [K]", (1.5, "K"), _T2),
-    Channel("T_coolant", ("degC", "K"), True, "coolant temperature at the engine outlet [K]",
-            (1.5, "K"), _T2),
-    Channel("p_rail", _PRESSURES, True, "common-rail fuel pressure, gauge [Pa]", (1.0, "pct"),
-            "assumption: 1 % of reading (rail sensor not listed in [T18] Table 2)"),
-    Channel("p_oil", _PRESSURES, False, "oil gallery pressure, gauge against the crankcase [Pa]",
-            (0.02, "bar"), "[T18] Table 2: 0.2 % linearity of a 0-10 bar transmitter, as 1-sigma"),
-    Channel("coolant_flow", ("lpm", "m3_per_s"), False, "coolant volume flow [m³/s]", (2.0, "pct"),
-            "assumption: 2 % of reading (flow meter not listed in [T18] Table 2)"),
-    Channel("blowby", ("lpm", "m3_per_s"), False, "blow-by volume flow [m³/s]", (1.5, "pct"), _T2),
-    Channel("air", ("kg_per_h", "g_per_s", "kg_per_s"), False, "intake air mass flow [kg/s]",
-            (2.0, "pct"), _T2),
-    Channel("p_boost", _PRESSURES, False, "intake manifold pressure, absolute [Pa]", (0.02, "bar"),
-            "[T18] Table 2: 0.2 % linearity of a 0-10 bar transmitter, as 1-sigma"),
-    Channel("load", ("pct", "1"), False, "load as a fraction of full load [-]"),
-)}
-
-#: cylinder pressure channel of the trace files (absolute, pegged or to be pegged by engine.pressure)
-P_CYL = Channel(PRESSURE, _PRESSURES, True, "cylinder pressure, absolute [Pa]", (0.3, "pct"),
-                "[T18] Table 2: AVL GH13P linearity 0.3 %, as 1-sigma (assumption)")
-
+#: channels a bench points file must hold (any unit of the channel, `channels.CHANNELS`)
+REQUIRED: tuple[str, ...] = ("speed", "torque", "fuel", "T_oil", "T_coolant", "p_rail")
+#: channels of a bench points file that are checked; other unit-suffixed columns pass under their stem name
+BENCH_CHANNELS: tuple[str, ...] = (*REQUIRED, "p_oil", "coolant_flow", "blowby", "air", "p_boost", "load")
 
 
 def required_channels(absent: Mapping[str, str] | None = None) -> list[str]:
-    """Names of the required `CHANNELS` less those the engine does not have (``absent``: name → why)."""
-    return [n for n, c in CHANNELS.items() if c.required and n not in (absent or {})]
+    """Names of the `REQUIRED` channels less those the engine does not have (``absent``: name → why)."""
+    return [n for n in REQUIRED if n not in (absent or {})]
 
 
 def check_absent(columns, absent: Mapping[str, str] | None, where: str) -> None:
@@ -109,9 +72,10 @@ def parse_uncertainty(table: Mapping[str, float] | None, source: str = "metadata
     """1-sigma uncertainties from ``{channel_unit: value}`` (``torque_Nm = 0.5``, ``fuel_pct = 0.2``).
 
     A ``_pct`` key is relative to the reading; any other unit is absolute and converted by its scale only
-    (a temperature uncertainty in degC is a difference). Channels not given keep their default (`CHANNELS`).
+    (a temperature uncertainty in degC is a difference). Channels not given keep their default
+    (`channels.CHANNELS`).
     """
-    known = {**CHANNELS, PRESSURE: P_CYL}
+    known = {**{n: CHANNELS[n] for n in BENCH_CHANNELS}, PRESSURE: P_CYL}
     out = {name: Sigma(*_sigma_si(c.sigma, c), source=c.sigma_source)
            for name, c in known.items() if c.sigma is not None}
     for key, value in (table or {}).items():
@@ -135,20 +99,12 @@ def _sigma_si(sigma: tuple[float, str], channel: Channel) -> tuple[float, bool]:
     return value * UNITS[unit][0], False
 
 
-def split_column(column: str, where: str) -> tuple[str, str]:
-    try:
-        return split_unit(column)
-    except SpecError:
-        raise DataError(f"column {column!r} in {where}: no known unit suffix; name it like 'speed_rpm' or "
-                        f"'p_rail_bar' (known units: {', '.join(sorted(UNITS))})") from None
-
-
 @dataclass(frozen=True)
 class BenchData:
     """Validated steady-state bench data in SI.
 
     points: one row per operating point, column ``point_id`` (str) and SI channel columns without unit
-        suffixes (see `CHANNELS`; extra channels keep their SI value under their stem name).
+        suffixes (see `BENCH_CHANNELS`; extra channels keep their SI value under their stem name).
     traces: cylinder pressure [Pa], shape (points, grid.n_samples, geometry.cylinders), engine frame.
     uncertainty: 1-sigma per channel name (``p_cyl`` for the traces).
     units: file unit of each column, used by `write_bench` to write the layout back.

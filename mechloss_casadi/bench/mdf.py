@@ -8,9 +8,10 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..channels import POINT_ID, split_column
 from ..errors import DataError, MissingExtraError
 from ..units import split_unit
-from .data import COMMENT, POINT_ID, split_column
+from .data import COMMENT
 
 #: how MDF files commonly spell our unit suffixes (ASAM MCD-2 MC / vendor practice); used by load_mdf
 MDF_UNIT_SPELLINGS: dict[str, tuple[str, ...]] = {

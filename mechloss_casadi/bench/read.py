@@ -10,27 +10,24 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..channels import CHANNELS, P_CYL, POINT_ID, numeric_column, read_columns, read_ids, split_column
 from ..cycle import CycleGrid
 from ..engine.kinematics import Geometry
 from ..engine.measured import CYCLE_DEG, trace_from_frame
-from ..engine.trace_checks import P_MAX_LIMIT_PA, unit_slip
+from ..engine.trace_checks import unit_slip
 from ..errors import DataError, SpecError
 from ..files import read_csv, read_toml
-from ..units import to_si
 from .data import (
     ANGLE,
-    CHANNELS,
+    BENCH_CHANNELS,
     COMMENT,
     CYCLE,
     CYLINDER,
-    P_CYL,
-    POINT_ID,
     PRESSURE,
     BenchData,
     check_absent,
     parse_uncertainty,
     required_channels,
-    split_column,
 )
 from .experimental import own_frame
 
@@ -38,76 +35,26 @@ _METADATA_TABLES = ("engine", "source", "uncertainty", "traces")
 _ANGLE_REFERENCES = ("cylinder", "engine")
 
 
-def _numeric(frame: pd.DataFrame, column: str, where: str, ids: pd.Series | None) -> np.ndarray:
-    """Column as floats; an entry that is present but not a number is a `DataError` naming row and column."""
-    raw = frame[column]
-    if pd.api.types.is_numeric_dtype(raw) and not pd.api.types.is_bool_dtype(raw):
-        return raw.to_numpy(dtype=float)
-    values = pd.to_numeric(raw, errors="coerce")
-    bad = values.isna() & raw.notna() & (raw.astype(str).str.strip() != "")
-    if bad.any():
-        i = int(np.flatnonzero(bad.to_numpy())[0])
-        row = f"point {ids.iloc[i]!r}" if ids is not None else f"row {i + 1}"
-        raise DataError(f"{where}, {row}, column {column!r}: {raw.iloc[i]!r} is not a number")
-    return values.to_numpy(dtype=float)
-
-
 def read_points(frame: pd.DataFrame, where: str = "points", absent: Mapping[str, str] | None = None
                 ) -> tuple[pd.DataFrame, dict[str, str]]:
     """Points table with unit-suffixed columns → (SI DataFrame, {SI column: file unit}); NaN kept.
 
     ``absent``: channels the engine does not have → why (`EngineSpec.absent_inputs`): not required, refused
-    if given. Raises `DataError` for a missing ``point_id``/required channel, a column without a known unit,
-    a unit that does not fit the channel, a quantity given twice, a duplicate point_id or a non-numeric entry.
+    if given. Raises `DataError` for a missing ``point_id``/required channel and everything
+    `channels.read_columns` refuses (no unit suffix, a unit that does not fit the channel, a channel given
+    twice, a duplicate point_id, a non-number, a reading outside the channel's physical range).
     """
-    if POINT_ID not in frame:
-        raise DataError(f"{where}: no {POINT_ID!r} column (columns: {list(frame.columns)})")
-    ids = frame[POINT_ID]
-    if ids.isna().any():
-        raise DataError(f"{where}: empty point_id in row(s) {(np.flatnonzero(ids.isna()) + 1).tolist()}")
-    ids = ids.astype(str).str.strip()
-    duplicated = ids[ids.duplicated()].unique().tolist()
-    if duplicated:
-        raise DataError(f"{where}: duplicate point_id(s) {duplicated}")
-    out, units = {POINT_ID: ids.to_numpy()}, {}
-    for column in frame.columns:
-        if column in (POINT_ID, COMMENT):
-            continue
-        name, unit = split_column(str(column), where)
-        if name in out:
-            raise DataError(f"{where}: channel {name!r} given twice ({units[name]!r} and {unit!r} columns)")
-        channel = CHANNELS.get(name)
-        if channel is not None and unit not in channel.units:
-            raise DataError(f"{where}, column {column!r}: unit {unit!r} is not a unit of {name} "
-                            f"({channel.doc}); use one of {', '.join(channel.units)}")
-        out[name] = to_si(_numeric(frame, column, where, ids), unit)
-        units[name] = unit
-    if COMMENT in frame:
-        out[COMMENT] = frame[COMMENT].fillna("").astype(str).to_numpy()
-    check_absent(out, absent, where)
-    missing = [f"{n}_{CHANNELS[n].units[0]}" for n in required_channels(absent) if n not in out]
+    ids = read_ids(frame, where, required=True)
+    columns, units = read_columns(frame, where, BENCH_CHANNELS, ids=ids, skip=(POINT_ID, COMMENT),
+                                  keep_unknown=True)
+    check_absent(columns, absent, where)
+    missing = [f"{n}_{CHANNELS[n].units[0]}" for n in required_channels(absent) if n not in columns]
     if missing:
         raise DataError(f"{where}: missing required column(s) {missing} (any unit of the channel will do)")
-    points = pd.DataFrame(out)
-    _check_ranges(points, where)
-    return points, units
-
-
-def _check_ranges(points: pd.DataFrame, where: str) -> None:
-    """Physically impossible readings are errors (not drops): ω ≤ 0, negative flows, T ≤ 0 K."""
-    rules = (("speed", "> 0", lambda x: x > 0), ("fuel", ">= 0", lambda x: x >= 0),
-             ("coolant_flow", ">= 0", lambda x: x >= 0), ("blowby", ">= 0", lambda x: x >= 0),
-             ("air", ">= 0", lambda x: x >= 0), ("T_oil", "> 0 K", lambda x: x > 0),
-             ("T_coolant", "> 0 K", lambda x: x > 0), ("p_boost", "> 0 (absolute)", lambda x: x > 0))
-    for name, text, ok in rules:
-        if name not in points:
-            continue
-        values = points[name].to_numpy(dtype=float)
-        bad = ~np.isnan(values) & ~ok(values)
-        if bad.any():
-            i = int(np.flatnonzero(bad)[0])
-            raise DataError(f"{where}, point {points[POINT_ID].iloc[i]!r}, channel {name!r}: "
-                            f"{values[i]:g} (SI) must be {text}")
+    out = {POINT_ID: np.asarray(ids, dtype=object), **columns}
+    if COMMENT in frame:
+        out[COMMENT] = frame[COMMENT].fillna("").astype(str).to_numpy()
+    return pd.DataFrame(out), units
 
 
 def read_traces(frame: pd.DataFrame, where: str = "traces") -> tuple[pd.DataFrame, str]:
@@ -128,13 +75,13 @@ def read_traces(frame: pd.DataFrame, where: str = "traces") -> tuple[pd.DataFram
                         f"{', '.join(P_CYL.units)}")
     ids = frame[POINT_ID].astype(str).str.strip()
     out = pd.DataFrame({POINT_ID: ids})
-    cylinder = _numeric(frame, CYLINDER, where, ids)
+    cylinder = numeric_column(frame, CYLINDER, where, ids)
     if np.isnan(cylinder).any() or (cylinder != np.round(cylinder)).any():
         raise DataError(f"{where}, column {CYLINDER!r}: must hold integer cylinder numbers 1..z")
     out[CYLINDER] = cylinder.astype(int)
-    angle = _numeric(frame, ANGLE, where, ids)
+    angle = numeric_column(frame, ANGLE, where, ids)
     if CYCLE in frame:
-        cycle = _numeric(frame, CYCLE, where, ids)
+        cycle = numeric_column(frame, CYCLE, where, ids)
         if np.isnan(cycle).any():
             raise DataError(f"{where}, column {CYCLE!r}: empty cycle number")
         rank = pd.DataFrame({POINT_ID: ids, CYLINDER: out[CYLINDER], CYCLE: cycle}).groupby(
@@ -178,7 +125,7 @@ def _point_traces(group: pd.DataFrame, point_id: str, geometry: Geometry, grid: 
             p, m = trace_from_frame(rows, n_samples=grid.n_samples, **kwargs)
         except DataError as exc:
             raise _UnusableTracesError(f"cylinder {k}: trace cannot be processed ({exc})") from None
-        if np.max(p) > P_MAX_LIMIT_PA:     # beyond any production engine: refuse, naming the probable slip
+        if np.max(p) > P_CYL.high:     # beyond any production engine: refuse, naming the probable slip
             slip = unit_slip(geometry, p) or "a unit slip"
             column = next(c for c in rows.columns if str(c).startswith(PRESSURE + "_"))
             raise DataError(f"traces of point {point_id!r}, cylinder {k}, column {column!r}: peak "

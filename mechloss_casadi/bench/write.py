@@ -9,10 +9,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..channels import CHANNELS, P_CYL, POINT_ID
 from ..errors import DataError
 from ..toml_text import tables_text
 from ..units import UNITS, from_si
-from .data import ANGLE, CHANNELS, COMMENT, CYLINDER, P_CYL, POINT_ID, PRESSURE, BenchData
+from .data import ANGLE, COMMENT, CYLINDER, PRESSURE, BenchData
 from .experimental import own_frame
 
 _SAFE_ID = re.compile(r"^[A-Za-z0-9_.+-]+$")

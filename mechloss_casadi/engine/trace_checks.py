@@ -26,11 +26,12 @@ import math
 
 import numpy as np
 
+from ..channels import P_CYL
 from .kinematics import Geometry, cylinder_volume
 
 INTAKE_RANGE_PA: tuple[float, float] = (0.3e5, 6.0e5)
 PEAK_RATIO_RANGE: tuple[float, float] = (0.6, 5.0)
-P_MAX_LIMIT_PA = 300e5
+P_MAX_LIMIT_PA = P_CYL.high        # the cylinder-pressure channel's physical range (`channels.P_CYL`)
 EXPONENT_RANGE: tuple[float, float] = (1.28, 1.40)
 EXPONENT_WINDOW_DEG: tuple[float, float] = (-60.0, -30.0)
 SHAPE_WINDOW_DEG: tuple[float, float] = (-100.0, -30.0)
