@@ -56,12 +56,12 @@ def points_from_frame(frame: pd.DataFrame, spec: EngineSpec, where: str = "opera
     Errors name the row and the column (`channels.read_columns`: unit, physical range, probable unit slip).
     """
     ids = read_ids(frame, where, required=False)
-    columns, _ = read_columns(frame, where, POINT_CHANNELS, ids=ids, skip=(POINT_ID, MOTORING))
+    columns, units = read_columns(frame, where, POINT_CHANNELS, ids=ids, skip=(POINT_ID, MOTORING))
     for name, values in columns.items():
         empty = np.flatnonzero(np.isnan(values))
         if empty.size and name not in MAY_BE_EMPTY:
-            column = next(c for c in frame.columns if str(c).startswith(name + "_"))
-            raise DataError(f"{where}, row {int(empty[0])}, column {column!r}: empty cell (a number is needed)")
+            raise DataError(f"{where}, row {int(empty[0])}, column {name + '_' + units[name]!r}: empty cell (a "
+                            f"number is needed)")
     out = pd.DataFrame(columns, index=range(len(frame)))
     _check_applicable(out, spec)
     if MOTORING in frame:
