@@ -49,6 +49,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from ..channels import P_CYL
 from ..errors import DataError, SpecError
 from ..files import read_csv
 from ..units import UNITS, split_unit, to_si
@@ -70,7 +71,7 @@ _UNIT_SPELLINGS = {"°ca": "degCA", "°kw": "degCA", "°": "deg", "deg": "deg", 
                    "grad": "deg", "°crank": "degCA", "bar": "bar", "kpa": "kPa", "mpa": "MPa", "pa": "Pa",
                    "rad": "rad"}
 _ANGLE_UNITS = ("degCA", "deg", "rad")
-_PRESSURE_UNITS = ("bar", "kPa", "MPa", "Pa")
+_PRESSURE_UNITS = P_CYL.units              # the cylinder-pressure channel of the vocabulary (`channels`)
 _CYLINDER_COLUMN = re.compile(r"^p_cyl(\d+)$")
 _SPACES = re.compile(r"\s+")
 _BRACKET = re.compile(r"^(.*?)\s*[\[(]\s*([^\])]+?)\s*[\])]\s*$")
