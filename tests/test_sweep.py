@@ -277,20 +277,43 @@ def test_local_cluster_gives_the_same_table(small_sweep, tmp_path):
 
 
 @pytest.mark.slow
-def test_local_cluster_workers_run_without_the_stack_profiler():
-    """The local cluster's workers get `WORKER_CONFIG` (no 10 ms stack sampling: +28 % CPU per chunk)."""
+def test_local_cluster_workers_get_the_worker_config():
+    """The local cluster's workers get `WORKER_CONFIG`: no 10 ms stack sampling, and glibc's dynamic mmap
+    threshold instead of the nanny's 64 KiB trim (together +40 % CPU per chunk), in config and environment."""
     import dask
 
     from mechloss_casadi.sweeps.execute import WORKER_CONFIG, _client
 
     client, cluster = _client(None, 2, lambda m: None)
     try:
-        seen = client.run(lambda: {k: dask.config.get(k) for k in WORKER_CONFIG})
+        malloc = ("MALLOC_TRIM_THRESHOLD_", "MALLOC_MMAP_THRESHOLD_")
+        seen = client.run(lambda: ({k: dask.config.get(k) for k in WORKER_CONFIG},
+                                   {k: os.environ.get(k) for k in malloc}))
     finally:
         client.close()
         cluster.close()
     assert len(seen) == 2
-    assert all(values == WORKER_CONFIG for values in seen.values())
+    for config, environ in seen.values():
+        assert config == WORKER_CONFIG
+        assert environ == {"MALLOC_TRIM_THRESHOLD_": str(64 * 2**20), "MALLOC_MMAP_THRESHOLD_": str(32 * 2**20)}
+
+
+def test_the_documented_dask_worker_config_is_the_local_clusters():
+    """docs/scaling.md's YAML for `dask worker` holds exactly `WORKER_CONFIG`."""
+    import yaml
+
+    from mechloss_casadi.sweeps.execute import WORKER_CONFIG
+
+    text = (Path(__file__).resolve().parents[1] / "docs" / "scaling.md").read_text(encoding="utf-8")
+    block = text.split("```yaml\n", 1)[1].split("```", 1)[0]
+
+    def flat(tree, prefix=""):
+        for key, value in tree.items():
+            name = f"{prefix}.{key}" if prefix else key
+            yield from flat(value, name) if isinstance(value, dict) else [(name, value)]
+
+    documented = dict(flat(yaml.safe_load(block)))
+    assert documented == WORKER_CONFIG
 
 
 @pytest.mark.slow

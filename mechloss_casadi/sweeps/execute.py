@@ -33,15 +33,20 @@ from ..units import to_si
 MANIFEST = "sweep_manifest.json"
 CHUNKS = "chunks"
 
-#: Dask settings for the local cluster's workers (and recommended for ``dask worker``, docs/scaling.md): the
-#: defaults sample every worker thread's stack each 10 ms, check memory every 100 ms and tick the event loop
-#: every 20 ms. Measured here on 30-variant chunks (1.4 s in-process CPU), those threads added 0.4 s of CPU per
-#: chunk (+28 %); with these settings 0.03 s. Memory is still watched, every 2 s.
+#: Dask settings for the local cluster's workers (and for ``dask worker``: docs/scaling.md). Two defaults cost
+#: time, measured here on 30-variant chunks (1.12 s of CPU in this process): (1) the stack profiler sampling every
+#: 10 ms, the 100 ms memory and 20 ms event-loop checks: +0.4 s of CPU per chunk in other threads; (2) the
+#: nanny's ``MALLOC_TRIM_THRESHOLD_=65536``, which fixes glibc's mmap threshold at 128 KiB, so every large
+#: temporary array is a fresh mmap with page faults: +0.15 s in the task itself. With these settings a chunk costs
+#: a worker what it costs this process (1.11 s). Memory is still watched, every 2 s; glibc keeps at most 64 MiB
+#: of freed heap per worker.
 WORKER_CONFIG = {"distributed.worker.profile.enabled": False,
                  "distributed.admin.system-monitor.interval": "10s",
                  "distributed.worker.memory.monitor-interval": "2s",
                  "distributed.admin.tick.interval": "1s",
-                 "distributed.admin.tick.limit": "30s"}
+                 "distributed.admin.tick.limit": "30s",
+                 "distributed.nanny.pre-spawn-environ.MALLOC_TRIM_THRESHOLD_": 64 * 2**20,
+                 "distributed.nanny.pre-spawn-environ.MALLOC_MMAP_THRESHOLD_": 32 * 2**20}
 
 def output_columns() -> dict[str, tuple[str, float]]:
     """Every output a sweep can keep: its column name (unit in the name) and SI → column factor."""
