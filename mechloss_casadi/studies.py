@@ -62,14 +62,16 @@ def map_study(spec: EngineSpec, model: EngineLossModel | None = None) -> tuple[p
 
 
 def share_summary(tidy: pd.DataFrame) -> pd.DataFrame:
-    """Per component: min/mean/max share of N_fr + N_a [%], max % of fuel energy, and the paper's band."""
+    """Per component: min/mean/max share of N_fr + N_a [%], max % of fuel energy, and the paper's band (empty
+    for a component the paper does not have, e.g. an air-cooled engine's fan)."""
     g = tidy.groupby("component", sort=False)
     table = pd.DataFrame({
         "share_min_pct": g["share_pct"].min(), "share_mean_pct": g["share_pct"].mean(),
         "share_max_pct": g["share_pct"].max(), "max_fuel_pct": g["fuel_energy_pct"].max(),
         "max_kW": g["power_kW"].max(),
     })
-    table["paper_band_pct"] = [f"{PAPER_SHARE_BANDS[c][0]:.0f}-{PAPER_SHARE_BANDS[c][1]:.0f}" for c in table.index]
+    table["paper_band_pct"] = [f"{PAPER_SHARE_BANDS[c][0]:.0f}-{PAPER_SHARE_BANDS[c][1]:.0f}"
+                               if c in PAPER_SHARE_BANDS else "" for c in table.index]
     return table
 
 

@@ -4,7 +4,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mechloss_casadi import COMPONENTS, load_engine
+from mechloss_casadi import BUILTIN_ENGINES, COMPONENTS, load_engine
 from mechloss_casadi import run as run_module
 from mechloss_casadi.cli import main
 from mechloss_casadi.studies import follower_study
@@ -34,6 +34,19 @@ def test_main_job_writes_the_study(results):
     np.testing.assert_allclose(shares, 100.0, rtol=1e-10)     # the breakdown closes at every point (CSV: 12 digits)
     summary = (results / "summary.md").read_text()
     assert "Rolling follower" in summary and "paper_band_pct" in summary
+
+
+@pytest.mark.parametrize("engine", [e for e in BUILTIN_ENGINES if e != "tormos2018"])
+def test_main_job_runs_on_every_built_in_engine(engine, tmp_path):
+    """Each built-in engine's main job completes; a component the paper has no band for (the air-cooled
+    engine's fan and alternator) gets an empty band, the others the paper's."""
+    out = tmp_path / engine
+    assert main(["run", "--engine", engine, "--samples", "72", "--out", str(out)]) == 0
+    tidy = pd.read_csv(out / "map_components.csv")
+    summary = (out / "summary.md").read_text()
+    assert "paper_band_pct" in summary and np.isfinite(tidy["power_kW"]).all()
+    if engine == "lombardini15ld500":
+        assert {"cooling_fan", "alternator"} <= set(tidy["component"]) and "coolant_pump" not in set(tidy["component"])
 
 
 def test_failed_run_leaves_nothing(tmp_path, monkeypatch):
