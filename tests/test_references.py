@@ -9,7 +9,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 SUFFIXES = {".py", ".md", ".toml", ".txt", ".cfg", ".yml", ".yaml"}
-SKIP = {".git", ".venv", "build", "dist", "__pycache__", ".pytest_cache"}
+SKIP = {"build", "dist", "__pycache__", "site-packages"}
 DESIGN_REF = re.compile(r"docs/design\.md (§\d+)")
 ERRATA_REF = re.compile(r"docs/errata\.md ((?:#N?\d+(?:, )?)+)")
 #: references that lead outside the repository (spelled in pieces so that this file does not match itself)
@@ -17,8 +17,10 @@ OUTSIDE = re.compile("|".join([r"DESIGN\s*(?:§|\.md|section)", r"\.\./" + "shar
 
 
 def _files() -> list[Path]:
+    """The repository's own files: not hidden folders (.git, .ci-venv, any venv), builds or installed packages."""
     return [p for p in ROOT.rglob("*") if p.is_file() and p.suffix in SUFFIXES
-            and not any(part in SKIP or part.endswith(".egg-info") for part in p.relative_to(ROOT).parts)]
+            and not any(part in SKIP or part.startswith(".") or part.endswith(".egg-info")
+                        for part in p.relative_to(ROOT).parts[:-1])]
 
 
 def _design_sections() -> set[str]:
