@@ -32,17 +32,16 @@ implemented carry a reason in ``docs/equations_unimplemented.toml``.
 
 from __future__ import annotations
 
-import argparse
 import ast
 import io
 import re
-import sys
 import tokenize
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from .errors import SpecError
+from .files import generated_document
 
 PACKAGE_DIR = Path(__file__).resolve().parent
 REPO_DIR = PACKAGE_DIR.parent
@@ -354,23 +353,13 @@ def build_index(package_dir: Path = PACKAGE_DIR, unimplemented_path: Path = UNIM
 
 def main(argv: list[str] | None = None) -> int:
     """Write docs/equations.md (or with ``--check`` report whether it is up to date); returns exit code."""
-    parser = argparse.ArgumentParser(prog=REGENERATE, description="Build the T18 equation index.")
-    parser.add_argument("--check", action="store_true", help="only compare with the file; exit 1 if stale")
-    parser.add_argument("--output", type=Path, default=MARKDOWN_PATH, help="markdown file to write")
-    args = parser.parse_args(argv)
-    index = build_index()
-    text = index.to_markdown()
-    if args.check:
-        current = args.output.read_text(encoding="utf-8") if args.output.exists() else ""
-        if current != text:
-            print(f"{args.output} is out of date; run: {REGENERATE}", file=sys.stderr)
-            return 1
-        return 0
-    args.output.parent.mkdir(parents=True, exist_ok=True)
-    args.output.write_text(text, encoding="utf-8")
-    print(f"wrote {args.output}: {len(index.references)} references, missing {index.missing()}, "
-          f"stale reasons {index.stale()}, malformed {len(index.malformed)}")
-    return 0
+    def build() -> tuple[str, str]:
+        index = build_index()
+        return index.to_markdown(), (f"{len(index.references)} references, missing {index.missing()}, "
+                                     f"stale reasons {index.stale()}, malformed {len(index.malformed)}")
+
+    return generated_document(argv, prog=REGENERATE, description="Build the T18 equation index.",
+                              default=MARKDOWN_PATH, build=build)
 
 
 if __name__ == "__main__":

@@ -1,9 +1,13 @@
-"""Reading a user's text files (TOML, CSV): every failure is a project error naming the file and the cause."""
+"""Reading a user's text files (TOML, CSV): every failure is a project error naming the file and the cause; and
+the command that writes (or checks) a generated document."""
 
 from __future__ import annotations
 
+import argparse
 import io
+import sys
 import tomllib
+from collections.abc import Callable
 from pathlib import Path
 
 import pandas as pd
@@ -53,3 +57,24 @@ def read_csv(path: str | Path, what: str, **kwargs) -> pd.DataFrame:
     if frame.empty:
         raise DataError(f"{what} {path}: a header {list(frame.columns)} but no rows")
     return frame
+
+
+def generated_document(argv: list[str] | None, *, prog: str, description: str, default: Path,
+                       build: Callable[[], tuple[str, str]]) -> int:
+    """Command line of a generated markdown file: write ``build()``'s text to ``--output`` (default
+    ``default``) and print its summary, or with ``--check`` exit 1 (naming ``prog``) if the file differs."""
+    parser = argparse.ArgumentParser(prog=prog, description=description)
+    parser.add_argument("--check", action="store_true", help="only compare with the file; exit 1 if stale")
+    parser.add_argument("--output", type=Path, default=default, help="markdown file to write")
+    args = parser.parse_args(argv)
+    text, summary = build()
+    if args.check:
+        current = args.output.read_text(encoding="utf-8") if args.output.exists() else ""
+        if current != text:
+            print(f"{args.output} is out of date; run: {prog}", file=sys.stderr)
+            return 1
+        return 0
+    args.output.parent.mkdir(parents=True, exist_ok=True)
+    args.output.write_text(text, encoding="utf-8")
+    print(f"wrote {args.output}: {summary}")
+    return 0

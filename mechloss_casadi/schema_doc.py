@@ -8,13 +8,12 @@ probable unit slip named), its meaning and source.
 
 from __future__ import annotations
 
-import argparse
-import sys
 from dataclasses import MISSING
 from pathlib import Path
 
 from .channels import CHANNELS, P_CYL
 from .engine.spec import BUILTIN_ENGINES, EXTENDS, EngineSpec
+from .files import generated_document
 from .schema import bounds_text, key_unit, leaf_keys, plausible_text
 from .units import SLIP_UNITS, UNIT_WORDS
 
@@ -103,19 +102,9 @@ def spec_markdown() -> str:
 
 def main(argv: list[str] | None = None) -> int:
     """Write docs/spec.md (or with ``--check`` report whether it is up to date); returns the exit code."""
-    parser = argparse.ArgumentParser(prog=REGENERATE, description="Write the engine-specification reference.")
-    parser.add_argument("--check", action="store_true", help="only compare with the file; exit 1 if stale")
-    parser.add_argument("--output", type=Path, default=SPEC_PATH, help="markdown file to write")
-    args = parser.parse_args(argv)
-    text = spec_markdown()
-    if args.check:
-        if not args.output.exists() or args.output.read_text(encoding="utf-8") != text:
-            print(f"{args.output} is out of date; run: {REGENERATE}", file=sys.stderr)
-            return 1
-        return 0
-    args.output.write_text(text, encoding="utf-8")
-    print(f"wrote {args.output}: {len(list(leaf_keys(EngineSpec)))} keys")
-    return 0
+    return generated_document(argv, prog=REGENERATE, description="Write the engine-specification reference.",
+                              default=SPEC_PATH,
+                              build=lambda: (spec_markdown(), f"{len(list(leaf_keys(EngineSpec)))} keys"))
 
 
 if __name__ == "__main__":
