@@ -3,8 +3,8 @@
 ``cases()`` (for ``benchmarks/run.py``): one point, oil temperature only, 180 samples — baseline the
 limited-memory solve, candidate the exact-Hessian solve, same start, results compared on the optimal loss;
 one point with all three variables against scipy SLSQP + finite differences; the 28-point reference map
-(84 variables, aggregated film/λ rows), limited-memory vs exact Hessian (run it with ``--repeat 1``: one
-solve takes seconds).
+(84 variables, aggregated film/λ rows) as one joint NLP against the point-by-point solve of the separable map,
+each Hessian (run it with ``--repeat 1``: one solve takes seconds).
 
 ``python benchmarks/bench_optimisation.py [--samples N]`` solves every optimise/joint problem file of
 ``problems/`` once with each Hessian in the same run and prints solve time and iterations (an NLP solve
@@ -58,8 +58,11 @@ def cases() -> list[Case]:
             out = full.function(x, k)
             return float(out[0]) / full.f_scale, np.asarray(out[1]).ravel()
 
-        cons = [{"type": "ineq", "fun": lambda x: np.r_[fg(x)[1][lower] - full.lbg[lower],
-                                                        full.ubg[upper] - fg(x)[1][upper]]}]
+        def constraints(x):
+            g = fg(x)[1]
+            return np.r_[g[lower] - full.lbg[lower], full.ubg[upper] - g[upper]]
+
+        cons = [{"type": "ineq", "fun": constraints}]
         lbx, ubx = full.variable_bounds()
         res = minimize(lambda x: fg(x)[0], full.scaled(full.baseline_settings), method="SLSQP",
                        bounds=list(zip(lbx, ubx, strict=True)), constraints=cons, options={"ftol": 1e-10})
@@ -67,24 +70,29 @@ def cases() -> list[Case]:
 
     whole_map = LossOptimiser(model, reference_map(spec))
 
-    def map_solve(hessian):
-        return lambda: np.array([whole_map.solve(hessian=hessian).objective])
+    def map_solve(hessian, joint=False):
+        return lambda: np.array([whole_map.solve(hessian=hessian, joint=joint).objective])
 
     return [Case("nlp_oil_1pt_180", "minimise N_fr + N_a over T_oil at n2500_l25 (180 samples, 3 aggregated "
                  "film/λ rows)", solve("limited-memory"), {"exact Hessian": solve("exact")},
                  baseline_name="limited-memory", rtol=1e-4,
                  notes=["optimum on a Stribeck kink: both stop at Ipopt's acceptable level (ACCEPTABLE_TOL)"]),
             Case("nlp_3var_1pt_180", "minimise N_fr + N_a over T_oil, p_rail, coolant flow at n2500_l25 (180 "
-                 "samples)", slsqp, {"Ipopt exact Hessian, aggregated rows": lambda: np.array(
+                 "samples)", slsqp, {"Ipopt limited-memory Hessian (default), aggregated rows": lambda: np.array(
+                     [full.solve().objective]),
+                     "Ipopt exact Hessian, aggregated rows": lambda: np.array(
                      [full.solve(hessian="exact").objective]),
                      "Ipopt exact Hessian, one row per sample (3060)": lambda: np.array(
                      [rows.solve(hessian="exact").objective])},
                  baseline_name="scipy SLSQP + finite differences", rtol=1e-5,
                  notes=["same objective, constraints, bounds and start; SLSQP's gradients by forward differences "
-                        "of the numeric model (what scipy does without a jac)"]),
+                        "of the numeric model (what scipy does without a jac), one model call per objective and "
+                        "per constraint evaluation"]),
             Case("nlp_map_28pts_180", "minimise the weighted map loss over T_oil, p_rail, coolant flow at each of "
-                 "the 28 reference points (180 samples, 84 variables)", map_solve("limited-memory"),
-                 {"exact Hessian": map_solve("exact")}, baseline_name="limited-memory", rtol=1e-4,
+                 "the 28 reference points (180 samples, 84 variables)", map_solve("limited-memory", joint=True),
+                 {"point by point (separable), limited-memory Hessian (default)": map_solve("limited-memory"),
+                  "point by point (separable), exact Hessian": map_solve("exact")},
+                 baseline_name="one joint NLP, limited-memory Hessian", rtol=1e-4,
                  notes=["the absolute time of each row is the figure of issue 15 (target: ≤ 10 s)"])]
 
 

@@ -292,3 +292,61 @@ def test_aggregated_film_rows_give_the_per_sample_optimum_with_the_true_minimum_
     assert film == pytest.approx(2.5e-6, rel=1e-4)                     # an independent evaluation of the film
     assert rod["shadow_price"] == pytest.approx(r.constraints.set_index("name").loc["rod_film", "shadow_price"],
                                                 rel=2e-2)
+
+
+# ------------------------------------------------------------------------------------ separable maps
+@pytest.fixture(scope="module")
+def two_points(model):
+    """Two map points, weighted 1 and 2, with a rod-film limit (2.5 µm) that binds at the optimum."""
+    pts = reference_map(model.spec).set_index("point_id").loc[["n2500_l25", "n3500_l50"]].reset_index()
+    opt = LossOptimiser(model, pts, weights=[1.0, 2.0], limits=OptimisationLimits.from_table({"rod_film_min_um": 2.5}))
+    return opt, opt.solve(), opt.solve(joint=True)
+
+
+def test_separable_map_solved_point_by_point_gives_the_joint_optimum(two_points):
+    """No shared variable and no design parameter: the map NLP is block-diagonal. Solved point by point it has
+    the joint NLP's optimum, active set and shadow prices (multipliers rescaled from each point's objective
+    scale to the map's), with the true film minimum on its limit wherever the film row is active."""
+    opt, by_point, joint = two_points
+    assert opt.separable
+    assert by_point.objective == pytest.approx(joint.objective, rel=1e-7)
+    assert np.allclose(by_point.x, joint.x, atol=2e-4)          # scaled: 2 mK, 20 kPa, 0.2 ml/s
+    assert set(by_point.active_set) == set(joint.active_set)
+    assert "rod_film@n2500_l25" in by_point.active_set
+    for table in ("constraints", "bounds"):
+        a, b = getattr(by_point, table), getattr(joint, table)
+        assert np.allclose(a["shadow_price"][a["active"]], b["shadow_price"][b["active"]], rtol=1e-3)
+    rod = by_point.constraints.query("name == 'rod_film' and active")
+    assert np.allclose(rod["true_extreme"], 2.5, rtol=1e-4)
+
+
+def test_each_point_of_a_separable_map_is_its_own_one_point_optimum(model, two_points):
+    """Point i of the weighted map minimises w_i·N_i alone: the one-point optimiser of each point (its own NLP
+    with the point's data as constants) finds the same settings and the same shadow prices (W per unit)."""
+    opt, by_point, _ = two_points
+    for i in range(2):
+        alone = LossOptimiser(model, opt.points.iloc[[i]], weights=[opt.weights[i]], limits=opt.limits).solve()
+        assert np.allclose(by_point.x.reshape(3, 2)[:, i], alone.x, atol=2e-4)
+        mine = by_point.constraints[by_point.constraints["point_id"] == opt.points["point_id"][i]]
+        active = mine["active"].to_numpy()
+        assert active.tolist() == alone.constraints["active"].tolist() and active.any()
+        assert np.allclose(mine["shadow_price"][active], alone.constraints["shadow_price"][active], rtol=1e-3)
+
+
+def test_separable_map_failure_names_the_point(model):
+    """λ ≥ 0.1 on the cams is reachable at 3000 rpm but not at 1000 rpm (λ < 0.08 even at 80 °C): the failure
+    of that point's NLP raises with Ipopt's status and names the point and the conflicting group."""
+    pts = reference_map(model.spec).set_index("point_id").loc[["n3000_l25", "n1000_l25"]].reset_index()
+    opt = LossOptimiser(model, pts, free=("T_oil",), limits=OptimisationLimits.from_table({"cam_lambda_min_1": 0.1}))
+    with pytest.raises(SolverError, match=r"of point n1000_l25 .*cam_lambda@n1000_l25") as info:
+        opt.solve()
+    assert "n3000_l25" not in str(info.value)
+    assert info.value.status in ("Infeasible_Problem_Detected", "Restoration_Failed", "Local_Infeasibility")
+
+
+def test_shared_or_design_variables_keep_the_joint_nlp(model, two_points):
+    """A shared oil temperature couples the points: not separable, one NLP, one T_oil for both."""
+    opt = LossOptimiser(model, two_points[0].points, free=("T_oil",), shared=("T_oil",))
+    assert not opt.separable
+    res = opt.solve()
+    assert res.settings["T_oil"].nunique() == 1 and res.x.size == 1
