@@ -26,6 +26,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from benchmarks import Case
+from benchmarks.bench_friction import lazy
+from benchmarks.plain_numpy import engine_tables, raw_powers
 from mechloss_casadi import calibration as cal
 from mechloss_casadi.bench import load_bench
 from mechloss_casadi.engine.spec import load_engine
@@ -136,20 +138,94 @@ def blackbox_case() -> Case:
     )
 
 
+#: forward-difference step of the numpy baseline's input derivatives, relative to each input (its error
+#: against the exact derivative is ≤ 1e-6 relative on these points; central differences are not needed)
+FD_STEP = 1e-6
+#: per output of `statistics`: the 4 constants, their 4 standard errors, R², RMSE. The plain numpy oil pump
+#: is the closed form of [T18 Eqs. 58–59] (the model's relief valve is smooth: up to 1 % apart at the relief
+#: points, benchmarks/plain_numpy.py); it enters the fixed part of the fit and moves the constants by up to
+#: 1.1e-3 and their standard errors by 2e-3 relative (with the model's oil pump power in the numpy fit they
+#: agree to 5e-5, the rest being the oil pump's derivative in the input sigma)
+E2E_RTOL = (3e-3,) * 8 + (1e-4, 3e-3)
+
+
+def statistics(theta: np.ndarray, design: np.ndarray, y: np.ndarray, modelled: np.ndarray,
+               sigma: np.ndarray) -> np.ndarray:
+    """The 4 constants, their standard errors s·√diag (JᵀJ)⁻¹ (J = A/σ, s² = Σr²/(m − p)), R² of y and RMSE [W]
+    (the statistics `calibrate` reports, module docstring of `mechloss_casadi.calibration`)."""
+    r = (modelled - y) / sigma
+    j = design / sigma[:, None]
+    s2 = r @ r / (len(y) - len(theta))
+    std = np.sqrt(np.diag(s2 * np.linalg.inv(j.T @ j)))
+    resid = modelled - y
+    r2 = 1.0 - resid @ resid / np.sum((y - y.mean()) ** 2)
+    return np.concatenate([theta, std, [r2, np.sqrt(np.mean(resid**2))]])
+
+
+def numpy_calibration(tables, bench, traces, base: np.ndarray) -> np.ndarray:
+    """The same job as `calibrate(bench, model)` written with numpy and scipy: the component powers of
+    `plain_numpy.raw_powers` at every point, the 1-sigma of the experimental loss plus the measured model
+    inputs' (forward differences of N_total, `FD_STEP`), the bounded [T18 Eq. 65] fit by
+    `scipy.optimize.least_squares` (exact constant Jacobian A/σ of the linear residual) and `statistics`."""
+    pts = bench.points
+    inputs = {k: pts[k].to_numpy(float) for k in ("speed", "T_oil", "p_rail", "fuel")}
+    y, sigma = bench.experimental_loss_power(), bench.experimental_loss_sigma()
+
+    def total(u):
+        raw = raw_powers(tables, *u.values(), traces["p_cyl"], traces["p_v2"], traces["p_v3"])
+        return raw, (base[0] + base[1] * u["speed"]) * raw[0] + base[2:7] @ raw[1:]
+
+    raw, n_total = total(inputs)
+    variance = sigma**2                                   # T_coolant enters none of the formulas: ∂N/∂T_c = 0
+    for name, u in inputs.items():
+        h = FD_STEP * np.abs(u)
+        slope = (total({**inputs, name: u + h})[1] - n_total) / h
+        variance = variance + (slope * bench.sigma(name)) ** 2
+    sigma = np.sqrt(variance)
+    w = inputs["speed"]
+    design = np.column_stack([raw[0], raw[0] * w, raw[1], raw[2]])
+    fixed = base[4:7] @ raw[3:]
+    nominal = np.array([1.0, 1.0 / w.max(), 1.0, 1.0])
+    lo, hi = _bounds()
+    jac = design * nominal / sigma[:, None]
+    sol = least_squares(lambda x: (design @ (x * nominal) + fixed - y) / sigma, base[:4] / nominal,
+                        jac=lambda x: jac, bounds=(lo / nominal, hi / nominal), method="trf", xtol=1e-15,
+                        ftol=1e-15, gtol=1e-15)
+    theta = sol.x * nominal
+    if not np.all(theta[0] + theta[1] * w > 0):
+        raise ValueError("k_pis <= 0 at a bench speed: the bounded least_squares is not the calibration here")
+    return statistics(theta, design, y, design @ theta + fixed, sigma)
+
+
+def calibrate_statistics(bench, model) -> np.ndarray:
+    """`calibrate(bench, model)` reduced to the outputs of `statistics`."""
+    r = cal.calibrate(bench, model)
+    return np.concatenate([r.values, r.std_error, [r.r_squared, r.rmse]])
+
+
 def end_to_end_case() -> Case:
-    spec, bench, *_ = _data()
-    models = {flag: EngineLossModel(spec, ModelOptions(n_samples=720), compiled=flag) for flag in (False, True)}
+    def setup():
+        spec, bench, _, traces, _ = _data()
+        models = {flag: EngineLossModel(spec, ModelOptions(n_samples=720), compiled=flag) for flag in (False, True)}
+        if np.any(cal.model_components(bench, models[True], traces)[[f"{c}_raw" for c in COMPONENTS[6:]]]):
+            raise ValueError("the engine has auxiliaries: the numpy baseline writes out only the six components")
+        tables = engine_tables(spec, models[True].grid)
+        base = np.asarray(spec.calibration.vector(), float)
+        return {"baseline": lambda: numpy_calibration(tables, bench, traces, base),
+                **{flag: (lambda m=m: calibrate_statistics(bench, m)) for flag, m in models.items()}}
 
-    def calibrate(model):
-        return lambda: np.asarray(cal.calibrate(bench, model).values)
-
+    run = lazy(setup, ["baseline", False, True])
     return Case(
         name="calibration_end_to_end_28pts_720",
-        description="`calibrate` on data set (b), 720 samples: traces, blow-by, the model at every point, the fit "
-                    "and its statistics",
-        baseline_name="calibrate(), CasADi VM", baseline=calibrate(models[False]),
-        candidates={"calibrate(), compiled C": calibrate(models[True])}, rtol=1e-9,
-        notes=["blow-by traces are cached per (engine, point, trace) after the first (untimed) call"])
+        description="`calibrate` on data set (b), 720 samples: the model at every point, the input uncertainty, "
+                    "the fit and its statistics (constants, standard errors, R², RMSE)",
+        baseline_name="numpy + least_squares (plain_numpy formulas, FD input sigma)", baseline=run["baseline"],
+        candidates={"calibrate(), CasADi VM": run[False], "calibrate(), compiled C": run[True]}, rtol=E2E_RTOL,
+        notes=["inter-ring traces (blow-by labyrinth) outside both timings: the package's per-(engine, point, "
+               "trace) cache after the first, untimed call; the baseline gets the same arrays precomputed",
+               "the experimental loss and its 1-sigma (bench.experimental_loss_power/_sigma) inside both",
+               "baseline input sigma: forward differences in speed, T_oil, p_rail, fuel (4 more evaluations of "
+               "the numpy model); calibrate: one reverse-mode sweep of the CasADi model"])
 
 
 def cases() -> list[Case]:

@@ -37,6 +37,7 @@ The Gauss-Newton Hessian (default) is ``hess_lag = λ_f·triu(JᵀJ)/m`` (docs/d
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 import warnings
@@ -485,11 +486,15 @@ def model_traces(bench: BenchData, model: EngineLossModel, interring: Mapping[st
                  ) -> dict[str, np.ndarray]:
     """The model's trace inputs for the bench points: measured p_cyl, and p_v2/p_v3 from ``interring``
     (points, n, z) [Pa] or else from the model's blow-by labyrinth on the measured traces."""
+    return _traces(bench, model, model_points(bench, model), interring)
+
+
+def _traces(bench: BenchData, model: EngineLossModel, points: pd.DataFrame,
+            interring: Mapping[str, np.ndarray] | None) -> dict[str, np.ndarray]:
     if bench.grid.n_samples != model.grid.n_samples or bench.geometry != model.spec.geometry:
         raise DataError(f"bench data on {bench.grid.n_samples} samples / its geometry does not match the model "
                         f"({model.grid.n_samples} samples); load the bench with the model's grid and geometry")
-    full = model.complete_traces(model_points(bench, model), {"p_cyl": np.asarray(bench.traces),
-                                                               **dict(interring or {})})
+    full = model.complete_traces(points, {"p_cyl": np.asarray(bench.traces), **dict(interring or {})})
     return {k: full[k] for k in ("p_cyl", "p_v2", "p_v3")}
 
 
@@ -497,8 +502,9 @@ def model_components(bench: BenchData, model: EngineLossModel, traces: Mapping[s
                      ) -> pd.DataFrame:
     """Model evaluation of the bench points on the measured channels (factors of the spec); traces from
     `model_traces` (computed when None)."""
-    traces = model_traces(bench, model) if traces is None else traces
-    return model.evaluate(model_points(bench, model), dict(traces))
+    points = model_points(bench, model)
+    traces = _traces(bench, model, points, None) if traces is None else traces
+    return model.evaluate(points, dict(traces))
 
 
 def model_points(bench: BenchData, model: EngineLossModel) -> pd.DataFrame:
@@ -521,19 +527,29 @@ def input_sigma(bench: BenchData, model: EngineLossModel, traces: Mapping[str, n
     """1-sigma [W] of the modelled N_fr + N_a from the uncertainty of its measured inputs (speed, fuel,
     T_oil, T_coolant, p_rail), first order: √Σ_u (∂N/∂u·σ_u)² with exact CasADi derivatives (AD) at
     ``factors`` (default: the spec's). traces: p_cyl [+ p_v2, p_v3] (points, n, z) [Pa]."""
+    return _input_sigma(bench, model, model_points(bench, model), traces, factors)
+
+
+def _input_sigma(bench: BenchData, model: EngineLossModel, points: pd.DataFrame, traces: Mapping[str, np.ndarray],
+                 factors: Sequence[float] | None = None) -> np.ndarray:
+    m = len(points)
+    args, _ = model.arguments(points, dict(traces), factors)
+    g = np.asarray(_input_gradient(model, m)(**args)["grad"], float).reshape(m, len(MODEL_INPUT_CHANNELS))
+    sig = np.column_stack([np.zeros(m) if n in bench.absent else bench.sigma(n) for n in MODEL_INPUT_CHANNELS])
+    return np.sqrt(np.sum((g * sig) ** 2, axis=1))
+
+
+@functools.lru_cache(maxsize=4)
+def _input_gradient(model: EngineLossModel, m: int) -> ca.Function:
+    """∂N_total/∂u of the measured model inputs u (`MODEL_INPUT_CHANNELS`, one reverse sweep) mapped over
+    ``m`` points (2 threads), built once per model and m."""
     f = model.function
     sym = {name: ca.MX.sym(name, *f.size_in(name)) for name in f.name_in()}
     total = f.call(sym)["N_total"]
     u = [sym[n] for n in MODEL_INPUT_CHANNELS]
     grad = ca.Function("loss_input_gradient", list(sym.values()), [ca.jacobian(total, ca.vertcat(*u))],
                        list(sym), ["grad"])
-    m = len(bench.points)
-    points = model_points(bench, model)
-    args, _ = model.arguments(points, dict(traces), factors)
-    mapped = grad.map(m, "thread", 2) if m > 1 else grad
-    g = np.asarray(mapped(**args)["grad"], float).reshape(m, len(MODEL_INPUT_CHANNELS))
-    sig = np.column_stack([np.zeros(m) if n in bench.absent else bench.sigma(n) for n in MODEL_INPUT_CHANNELS])
-    return np.sqrt(np.sum((g * sig) ** 2, axis=1))
+    return grad.map(m, "thread", 2) if m > 1 else grad
 
 
 def calibrate(bench: BenchData, model: EngineLossModel, *, options: CalibrationOptions | None = None,
@@ -554,12 +570,12 @@ def calibrate(bench: BenchData, model: EngineLossModel, *, options: CalibrationO
     if fit == "auto":
         fit = "all" if distinct_points(bench) > len(FREE) else "overall"
     validate_for_calibration(bench, len(FREE) if fit == "all" else 1, min_dof=1 if fit == "all" else 0)
-    traces = model_traces(bench, model, interring)
-    table = model_components(bench, model, traces)
-    raw = table[[f"{c}_raw" for c in COMPONENTS]].to_numpy(float)
+    points = model_points(bench, model)
+    traces = _traces(bench, model, points, interring)
+    raw = model.evaluate(points, dict(traces))[[f"{c}_raw" for c in COMPONENTS]].to_numpy(float)
     sigma = bench.experimental_loss_sigma()
     if options.propagate_inputs and options.weighting == "uncertainty":
-        sigma = np.sqrt(sigma**2 + input_sigma(bench, model, traces) ** 2)
+        sigma = np.sqrt(sigma**2 + _input_sigma(bench, model, points, traces) ** 2)
     result = fit_factors(raw, bench.omega, bench.experimental_loss_power(), sigma, point_ids=bench.point_ids,
                          base=model.spec.calibration, options=options, start=start, fit=fit)
     if fit != "all":

@@ -12,6 +12,7 @@ this is the left-hand side of [T18 Eq. 65].
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -20,7 +21,6 @@ from .. import backend
 from ..cycle import CycleGrid
 from ..engine.kinematics import Geometry
 from ..engine.pressure import imep as _imep
-from ..engine.pressure import indicated_power as _indicated_power
 
 if TYPE_CHECKING:
     from .data import BenchData
@@ -46,9 +46,9 @@ def imep_of_traces(geometry: Geometry, grid: CycleGrid, traces: np.ndarray) -> n
 def indicated_power(geometry: Geometry, grid: CycleGrid, traces: np.ndarray, omega: np.ndarray) -> np.ndarray:
     """Net indicated power N_i,net = Σ_k imep_k V_s ω/(4π) of all cylinders [W] per point; engine-frame traces
     (points, n, z) [Pa], ω (points,) [rad/s]."""
-    own = own_frame(geometry, grid, traces)
-    return np.array([_indicated_power(geometry, grid.alpha, own[i], w) for i, w in enumerate(omega)],
-                    dtype=float).reshape(-1)
+    omega = np.asarray(omega, dtype=float).reshape(-1)
+    backend.check_input(omega, "speed [rad/s]")
+    return imep_of_traces(geometry, grid, traces).sum(axis=1) * geometry.swept_volume * omega / (4.0 * math.pi)
 
 
 def loss_power(bench: BenchData) -> np.ndarray:
