@@ -151,3 +151,33 @@ def test_cache_folder_default_and_override(monkeypatch, tmp_path):
     assert cm.cache_dir() == tmp_path / "mechloss_casadi"
     monkeypatch.setenv(cm.CACHE_ENV, str(tmp_path / "elsewhere"))
     assert cm.cache_dir() == tmp_path / "elsewhere"
+
+
+def _elementwise() -> ca.Function:
+    """Loops of the kinds the model has: transcendental functions, fmin/fmax (with NaN) over 64 elements."""
+    x, y = ca.MX.sym("x", 64), ca.MX.sym("y", 64)
+    out = [ca.exp(x) * ca.log1p(ca.fabs(y)), ca.expm1(-x) + ca.erf(y) + ca.power(ca.fabs(x) + 1, y),
+           ca.fmin(x, y), ca.fmax(x, y), ca.cos(x) * ca.log(ca.fabs(y) + 0.5)]
+    return ca.Function("loops", [x, y], [ca.vertcat(*out)], ["x", "y"], ["r"])
+
+
+def _loop_inputs():
+    rng = np.random.default_rng(7)
+    x, y = rng.uniform(-3, 3, 64), rng.uniform(-3, 3, 64)
+    x[[3, 10]], y[[5, 10]] = np.nan, np.nan      # fmin/fmax return the other argument of a NaN, as C's do
+    return x, y
+
+
+@pytest.mark.parametrize("vector", [True, False])
+def test_vectorised_and_scalar_builds_give_the_vm_numbers(cache, monkeypatch, vector):
+    if not vector:
+        monkeypatch.setattr(cm, "vector_functions", lambda: ())
+    elif not cm.vector_functions():
+        pytest.skip("no libmvec on this machine")
+    f = _elementwise()
+    x, y = _loop_inputs()
+    vm, c = np.asarray(f(x, y)).ravel(), np.asarray(_compiled(f)(x, y)).ravel()
+    np.testing.assert_array_equal(np.isnan(c), np.isnan(vm))
+    np.testing.assert_allclose(c, vm, rtol=1e-14, atol=1e-300)   # libmvec: ≤ 4 ulp
+    library = cache / f"{cm.cache_key(f, cm.compiler(), cm.FLAGS)}.so"
+    assert (b"_ZGV" in library.read_bytes()) is vector         # the loops call libmvec's vector variants
