@@ -49,6 +49,7 @@ from .engine.factors import FACTOR_NAMES
 from .engine.spec import EngineSpec
 from .engine.traces import TRACE_NAMES
 from .errors import DataError, SolverError, SpecError
+from .zero_copy import ZeroCopy
 
 #: Loss components in the order of the model's power vectors ([T18 Eqs. 2–3]): friction, pumps, auxiliaries.
 COMPONENTS: tuple[str, ...] = ("piston", "bearings", "valvetrain", "coolant_pump", "oil_pump", "fuel_pump",
@@ -266,7 +267,7 @@ class EngineLossModel:
         points = points.reset_index(drop=True)
         args, traces = self.arguments(points, traces, factors, params)
         self._check_piston_factor(points, args)
-        out = self.mapped(len(points), threads)(**args)
+        out = self.numeric(len(points), threads)(**args)
         residual = np.asarray(out["residual_norm"]).ravel()
         if np.any(~(residual <= RESIDUAL_TOL)):
             worst = int(np.nanargmax(np.where(np.isfinite(residual), residual, np.inf)))
@@ -359,6 +360,12 @@ class EngineLossModel:
         if m == 1:
             return f
         return f.map(m, "thread", threads) if threads > 1 else f.map(m)
+
+    @functools.lru_cache(maxsize=4)  # noqa: B019 - one model object lives as long as its maps
+    def numeric(self, m: int, threads: int = 2) -> ZeroCopy:
+        """`mapped` (the `fast` function over ``m`` points) called with numpy arrays by name, returning numpy
+        arrays by name without CasADi's DM conversions (`zero_copy.ZeroCopy`; same numbers)."""
+        return ZeroCopy(self.mapped(m, threads))
 
     def complete_traces(self, points: pd.DataFrame, traces: dict | None) -> dict[str, np.ndarray]:
         """Check given traces (points, n, z) and fill what is missing (synthetic p_cyl, blow-by p_v2/p_v3)."""

@@ -417,7 +417,7 @@ class LossOptimiser:
         if backend.is_symbolic(factors, params, *operating.values()):
             return self._driven.mapped(m, symbolic=True).call({k: v if backend.is_symbolic(v) else ca.MX(ca.DM(v))
                                                                for k, v in args.items()})
-        return {k: np.asarray(v) for k, v in self._driven.mapped(m)(**args).items()}
+        return self._driven.numeric(m)(**args)
 
     def _graph(self, x, factors):
         settings = self.settings_of(x)
