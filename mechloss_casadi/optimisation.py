@@ -393,14 +393,15 @@ class LossOptimiser:
 
     def params_of(self, x):
         """The model's ``params`` input (SI, `model.free` order; None without free parameters): the design
-        parameters from the scaled decision vector, every other free parameter at its nominal value."""
+        parameters from the scaled decision vector, every other free parameter at its nominal value (numeric
+        when no design parameter is decided)."""
         if not self.model.free:
             return None
         values = list(self.model.params_nominal)
         start = self.n_x - len(self.design)
         for j, i in enumerate(self._design_index):
             values[i] = self.design_scale[j] * x[start + j]
-        return ca.vertcat(*values) if backend.is_symbolic(x) else np.asarray(values, float)
+        return ca.vertcat(*values) if backend.is_symbolic(x) and self.design else np.asarray(values, float)
 
     def _params_of_settings(self, settings: dict):
         """``params`` of a settings dict: its design values (scalar or one per point, all equal) or nominal."""

@@ -133,3 +133,16 @@ def test_shipped_problem_file_runs_with_the_solve_command(tmp_path, capsys):
     active = pd.read_csv(tmp_path / "out" / "constraints.csv").query("active")
     assert set(active["name"]) == {"rod_film"}
     assert "Design parameters" in (tmp_path / "out" / "report.md").read_text()
+
+
+def test_free_parameter_not_designed_keeps_its_nominal_value_and_the_map_separable(clearance_model):
+    """A parameter free in the model but not a design variable stays at its nominal value: the optimiser of two
+    points (solved point by point) finds the optimum of the model without free parameters (was a DataError on
+    the params input)."""
+    pts = reference_map(SPEC).set_index("point_id").loc[["n2500_l25", "n1000_l50"]].reset_index()
+    opt = LossOptimiser(clearance_model, pts)
+    plain = LossOptimiser(EngineLossModel(SPEC, OPT), pts).solve()
+    assert opt.separable
+    res = opt.solve()
+    assert res.objective == pytest.approx(plain.objective, rel=1e-9)
+    assert np.allclose(res.x, plain.x, atol=1e-5)
