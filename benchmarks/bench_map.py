@@ -80,14 +80,14 @@ def plain_baseline(model, points, traces) -> Callable[[], np.ndarray]:
     return lambda: raw_powers(tables, *inputs, *(traces[k] for k in ("p_cyl", "p_v2", "p_v3")))[ROWS]
 
 
-def _prepare(notes: list[str]) -> dict[str, Callable[[], Any]]:
+def _prepare(notes: list[str], m: int) -> dict[str, Callable[[], Any]]:
     model, t_build = reference_model()
     start = time.perf_counter()
     points, traces = point_inputs(model)
     t_traces = time.perf_counter() - start
-    m = len(points)
-    if m != MAP_POINTS:
-        raise ValueError(f"reference map has {m} points; this case is named for {MAP_POINTS}")
+    if len(points) != MAP_POINTS:
+        raise ValueError(f"reference map has {len(points)} points; the cases are named for {MAP_POINTS}")
+    points, traces = points.iloc[:m].reset_index(drop=True), {k: v[:m] for k, v in traces.items()}
     args = function_args(model, points, traces)
     serial = model.function.map(m, "serial")
     threads = model.mapped(m)
@@ -101,12 +101,19 @@ def _prepare(notes: list[str]) -> dict[str, Callable[[], Any]]:
         call = Buffered(fun)
         return lambda: call(*order)[raw][ROWS].copy()
 
+    fast = EngineLossModel(model.spec, model.options, compiled=True)   # the package's numeric path
+
+    def package(threads: int):
+        call = fast.numeric(m, threads)
+        return lambda: call(**args)["raw"][ROWS]
+
     notes.insert(0, f"EngineLossModel build (720 samples) {t_build:.2f} s, once per engine (not a ratio); "
-                    f"traces of the {m} points (synthetic p_cyl + blow-by labyrinth) {t_traces:.2f} s, precomputed")
+                    f"traces of the {MAP_POINTS} points (synthetic p_cyl + blow-by labyrinth) {t_traces:.2f} s, "
+                    f"precomputed")
     return {"baseline": plain_baseline(model, points, traces), "loop": lambda: numpy_loop(model, points, traces),
-            "serial": plain(serial),
-            "serial_buffer": buffered(serial), "thread": plain(threads), "thread_buffer": buffered(threads),
-            **compiled_maps(model, m, plain, buffered, notes)}
+            "serial": plain(serial), "serial_buffer": buffered(serial), "thread": plain(threads),
+            "thread_buffer": buffered(threads), **compiled_maps(model, m, plain, buffered, notes),
+            "package_1": package(1), "package_2": package(2)}
 
 
 def compiled_maps(model, m: int, plain, buffered, notes: list[str]) -> dict[str, Callable[[], Any]]:
@@ -117,24 +124,33 @@ def compiled_maps(model, m: int, plain, buffered, notes: list[str]) -> dict[str,
     return {"compiled_serial": plain(compiled.map(m)), "compiled_thread": buffered(compiled.map(m, "thread", 2))}
 
 
-def map_case() -> Case:
-    notes = ["the oil pump (implicit circuit in the model, closed form in numpy) is left out of the comparison"]
-    run = lazy(lambda: _prepare(notes), ["baseline", "loop", "serial", "serial_buffer", "thread", "thread_buffer",
-                                         "compiled_serial", "compiled_thread"])
+def map_case(m: int = MAP_POINTS) -> Case:
+    """Raw powers at the first ``m`` reference-map points (``m`` = 1: one point, no thread variants)."""
+    notes = ["the oil pump (implicit circuit in the model, closed form in numpy) is left out of the comparison",
+             "package path: `EngineLossModel(compiled=True).numeric(m, threads)`, what `evaluate` calls (compiled C, "
+             "numpy bound to the Function's buffer: no DM conversion)"]
+    names = ["baseline", "loop", "serial", "serial_buffer", "thread", "thread_buffer", "compiled_serial",
+             "compiled_thread", "package_1", "package_2"]
+    run = lazy(lambda: _prepare(notes, m), names)
+    candidates = {
+        "mechloss numpy sub-models, loop over points": run["loop"],
+        "cycle_losses map serial": run["serial"],
+        "cycle_losses map serial, buffer": run["serial_buffer"],
+        "cycle_losses map thread(2) (model.mapped)": run["thread"],
+        "cycle_losses map thread(2), buffer": run["thread_buffer"],
+        "compiled C map serial": run["compiled_serial"],
+        "compiled C map thread(2), buffer": run["compiled_thread"],
+        "package path (compiled, zero-copy), 1 thread": run["package_1"],
+        "package path (compiled, zero-copy), 2 threads": run["package_2"],
+    }
+    if m == 1:
+        candidates = {k: v for k, v in candidates.items() if "thread(2)" not in k and "2 threads" not in k}
     return Case(
-        name=f"map_{MAP_POINTS}_points_4cyl_720",
-        description=f"raw powers of {', '.join(COMPARED)} at the {MAP_POINTS} reference map points",
+        name=f"map_{m}_points_4cyl_720" if m > 1 else "one_point_4cyl_720",
+        description=f"raw powers of {', '.join(COMPARED)} at the first {m} reference map point(s)",
         baseline_name="plain numpy formulas, all points at once",
         baseline=run["baseline"],
-        candidates={
-            "mechloss numpy sub-models, loop over points": run["loop"],
-            "cycle_losses map serial": run["serial"],
-            "cycle_losses map serial, buffer": run["serial_buffer"],
-            "cycle_losses map thread(2) (model.mapped)": run["thread"],
-            "cycle_losses map thread(2), buffer": run["thread_buffer"],
-            "compiled C map serial": run["compiled_serial"],
-            "compiled C map thread(2), buffer": run["compiled_thread"],
-        },
+        candidates=candidates,
         rtol=tuple(RTOL[COMPONENTS.index(c)] for c in COMPARED),
         notes=notes,
     )
@@ -209,7 +225,7 @@ def scaling_case() -> Case:
 
 
 def cases() -> list[Case]:
-    return [map_case(), scaling_case()]
+    return [map_case(1), map_case(), scaling_case()]
 
 
 if __name__ == "__main__":
