@@ -38,7 +38,7 @@ from __future__ import annotations
 import functools
 import math
 import time
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 
 import casadi as ca
@@ -276,6 +276,9 @@ class OptimisationResult:
         shadow price dN*/d(limit) [W per unit] (positive: raising the limit raises the optimal losses).
     bounds: one row per variable bound: variable, side, value, active, shadow price [W per unit].
     design: one row per design parameter: key, unit and value, nominal, bounds as written in TOML.
+    status, iterations: Ipopt's of the final solve (a map solved point by point: Solve_Succeeded if every point
+        was, else Solved_To_Acceptable_Level, and the iterations summed over the points' final solves);
+        solve_time: wall time of every solve, refinements included [s].
     """
 
     settings: pd.DataFrame
@@ -536,9 +539,10 @@ class LossOptimiser:
         return len(self.points) > 1 and not self.shared and not self.design
 
     def solve(self, factors=None, hessian: str = "limited-memory", x0=None, ipopt: dict | None = None,
-              joint: bool = False) -> OptimisationResult:
+              joint: bool = False, progress: Callable[[str], None] | None = None) -> OptimisationResult:
         """Minimise the weighted N_fr + N_a at ``factors`` (default: the spec's calibration). A `separable`
-        problem is solved point by point (`_solve_points`; the same optimum as the joint NLP, ``joint=True``)."""
+        problem is solved point by point (`_solve_points`; the same optimum as the joint NLP, ``joint=True``);
+        ``progress`` then gets one line per point solved."""
         factors = np.asarray(self.model.spec.calibration.vector() if factors is None else factors, float)
         x = np.array(self.scaled(self.baseline_settings) if x0 is None else x0, float).ravel()
         lbx, ubx = self.variable_bounds()
@@ -547,7 +551,8 @@ class LossOptimiser:
         sol, point_stats, total = {"x": x}, [None] * len(self.points), 0.0
         for _ in range(1 + (REFINEMENTS if self.sharpness else 0)):
             if by_point:
-                stats, elapsed = self._solve_points(hessian, ipopt, sol, lbx, ubx, lbg, factors, moved, point_stats)
+                stats, elapsed = self._solve_points(hessian, ipopt, sol, lbx, ubx, lbg, factors, moved, point_stats,
+                                                    progress)
             else:
                 sol, stats, elapsed = run_ipopt(self._solver(hessian, ipopt), sol["x"], lbx, ubx, lbg, self.ubg,
                                                 factors)
@@ -572,7 +577,7 @@ class LossOptimiser:
         return blocks
 
     def _solve_points(self, hessian: str, ipopt: dict | None, sol: dict, lbx, ubx, lbg, factors, todo,
-                      point_stats: list) -> tuple[dict, float]:
+                      point_stats: list, progress: Callable[[str], None] | None) -> tuple[dict, float]:
         """Solve the points flagged in ``todo`` one by one with one cached one-point solver (`_point_nlp`),
         from and into the whole-problem solution ``sol`` (x, g, lam_g, lam_x; filled in place) and the
         per-point Ipopt stats. Point i minimises w_i·N_i/s_i with s_i = max(w_i·N_i,base, 1 W), so its
@@ -590,13 +595,17 @@ class LossOptimiser:
             part, stats, elapsed = run_ipopt(solver, sol["x"][cols], lbx[cols], ubx[cols], lbg[rows], self.ubg[rows],
                                              np.r_[factors, data[i]])
             total += elapsed
-            point_stats[i] = stats
+            again, point_stats[i] = point_stats[i] is not None, stats
             sol["x"][cols], sol["g"][rows] = part["x"], part["g"]
             to_joint = self._point_scale[i] / self.f_scale
             sol["lam_g"][rows], sol["lam_x"][cols] = part["lam_g"] * to_joint, part["lam_x"] * to_joint
             if not stats["success"]:
                 raise SolverError(self._failure_message(stats, sol["x"], sol["g"], lbx, ubx, point=i),
                                   status=stats["return_status"], stats=stats)
+            if progress is not None:
+                progress(f"point {self.points['point_id'].iloc[i]} ({i + 1}/{len(todo)}"
+                         f"{', re-solved with its refined film bounds' if again else ''}): {stats['return_status']}, "
+                         f"{stats['iter_count']} iterations, {elapsed:.2f} s")
         statuses = {s["return_status"] for s in point_stats}
         status = "Solve_Succeeded" if statuses == {"Solve_Succeeded"} else "Solved_To_Acceptable_Level"
         return {"return_status": status, "iter_count": sum(s["iter_count"] for s in point_stats),

@@ -317,9 +317,13 @@ IPOPT_PROGRESS = {"print_level": 5, "print_frequency_time": 2.0}
 
 def _run_optimise(problem, spec, base, folder, say):
     opt = _optimiser(problem, spec, say)
-    say("solving the operating-parameter NLP (Ipopt's iteration line at most every 2 s: iter, objective "
-        "(scaled), inf_pr = constraint violation, inf_du = dual infeasibility)")
-    res = opt.solve(hessian=problem.problem.solver_hessian, ipopt=IPOPT_PROGRESS)
+    if opt.separable:
+        say(f"solving the operating-parameter NLP point by point ({len(opt.points)} independent points)")
+    else:
+        say("solving the operating-parameter NLP (Ipopt's iteration line at most every 2 s: iter, objective "
+            "(scaled), inf_pr = constraint violation, inf_du = dual infeasibility)")
+    res = opt.solve(hessian=problem.problem.solver_hessian, ipopt=None if opt.separable else IPOPT_PROGRESS,
+                    progress=say)
     summary = (f"optimum {res.objective:.1f} W vs baseline {res.baseline:.1f} W ({res.status}, {res.iterations} "
                f"iterations); active: {', '.join(res.active_set) or 'none'}")
     return summary, _result_sections(res, opt, folder, problem.points.weighting_source)
