@@ -18,6 +18,7 @@ from benchmarks import Case
 from mechloss_casadi.cycle import CycleGrid
 from mechloss_casadi.engine.dynamics import Masses, main_bearing_loads
 from mechloss_casadi.engine.kinematics import Geometry
+from mechloss_casadi.zero_copy import ZeroCopy
 
 GEOM = Geometry.from_table({})
 MASSES = Masses.from_table({})
@@ -73,27 +74,15 @@ def _full(outputs):
 
 
 class Buffered:
-    """Zero-copy evaluation through ``Function.buffer()``: numpy memory bound once to inputs and outputs.
-
-    CasADi stores dense matrices column-major, so an (r, c) matrix is bound as a C-contiguous (c, r)
-    array. Each call copies the given inputs into the bound memory, runs the VM and returns the outputs
-    as (r, c) views (valid until the next call).
-    """
+    """Zero-copy evaluation through ``Function.buffer()`` (`mechloss_casadi.zero_copy.ZeroCopy`, what the package's
+    numeric calls use), called with positional inputs → the list of outputs (numpy copies)."""
 
     def __init__(self, fun: ca.Function):
-        self._buffer, self._evaluate = fun.buffer()  # the buffer holds raw pointers into the arrays below
-        self._args = [np.zeros((fun.size2_in(i), fun.size1_in(i))) for i in range(fun.n_in())]
-        self._outs = [np.zeros((fun.size2_out(i), fun.size1_out(i))) for i in range(fun.n_out())]
-        for i, a in enumerate(self._args):
-            self._buffer.set_arg(i, memoryview(a))
-        for i, o in enumerate(self._outs):
-            self._buffer.set_res(i, memoryview(o))
+        self._call, self._names = ZeroCopy(fun), (fun.name_in(), fun.name_out())
 
     def __call__(self, *inputs) -> list[np.ndarray]:
-        for bound, x in zip(self._args, inputs, strict=True):
-            bound[...] = np.reshape(x, bound.shape[::-1]).T
-        self._evaluate()
-        return [o.T for o in self._outs]
+        out = self._call(**dict(zip(self._names[0], inputs, strict=True)))
+        return [out[name] for name in self._names[1]]
 
 
 def single_point_case() -> Case:
