@@ -17,6 +17,7 @@ import argparse
 import functools
 import sys
 import time
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -134,7 +135,7 @@ def main(argv=None) -> int:
     print("| problem | hessian | wall [s] | iterations | status | optimum [W] |")
     print("|---|---|---|---|---|---|")
     for path in sorted((ROOT / "problems").glob("*.toml")):
-        if load_problem(path).problem.kind not in ("optimise", "joint"):
+        if "sweep" in tomllib.loads(path.read_text()) or load_problem(path).problem.kind not in ("optimise", "joint"):
             continue
         for hessian in HESSIANS:
             r = _solve_problem(path, args.samples, hessian)
