@@ -20,6 +20,7 @@ about 2 minutes once.
 from __future__ import annotations
 
 import functools
+import time
 from importlib import resources
 
 import numpy as np
@@ -31,7 +32,10 @@ from benchmarks.plain_numpy import engine_tables, raw_powers
 from mechloss_casadi import calibration as cal
 from mechloss_casadi.bench import load_bench
 from mechloss_casadi.engine.spec import load_engine
+from mechloss_casadi.identification import ParameterProblem
 from mechloss_casadi.model import COMPONENTS, EngineLossModel, ModelOptions
+from mechloss_casadi.parameters import edited_spec
+from mechloss_casadi.points import reference_map
 
 RTOL = 1e-6
 
@@ -138,6 +142,85 @@ def blackbox_case() -> Case:
     )
 
 
+#: the physical-parameter case: a virtual engine with known edits (an Eq-65 factor and three engine parameters:
+#: top-ring tangential force, rod-bearing clearance ratio, coolant-pump efficiency), fitted from the engine's
+#: values to the total loss and the piston, bearing and coolant-pump channels (a strip-down campaign) of the 28
+#: reference points, 1 % noise (seed 1) with 1 % 1-sigma; 180 samples, inter-ring pressures fixed fractions of
+#: p_cyl (as examples/coverage_study.py)
+PHYSICAL_TRUTH = {"calibration.k_bear": 1.3, "piston.top.tangential_force_N": 18.0,
+                  "bearings.rod_clearance_ratio_1": 0.0015, "coolant_pump.efficiency_1": 0.55}
+PHYSICAL_CHANNELS = ("N_total", "piston", "bearings", "coolant_pump")
+
+
+def physical_data():
+    """The spec, points, traces and channels {name: (values, sigma)} [W] of the physical-parameter case."""
+    spec = load_engine("tormos2018")
+    points = reference_map(spec)
+    truth = EngineLossModel(edited_spec(spec, PHYSICAL_TRUTH), ModelOptions(n_samples=180))
+    p = truth.traces(points)["p_cyl"]
+    traces = {"p_cyl": p, "p_v2": 1e5 + 0.3 * (p - 1e5), "p_v3": 1e5 + 0.05 * (p - 1e5)}
+    table = truth.evaluate(points, traces)
+    noise = np.random.default_rng(1).standard_normal((len(PHYSICAL_CHANNELS), len(points)))
+    channels = {c: (table[c].to_numpy() * (1.0 + 0.01 * e), 0.01 * table[c].to_numpy())
+                for c, e in zip(PHYSICAL_CHANNELS, noise, strict=True)}
+    return spec, points, traces, channels
+
+
+def physical_case() -> Case:
+    def setup():
+        spec, points, traces, channels = physical_data()
+        keys = tuple(PHYSICAL_TRUTH)
+        start = time.perf_counter()
+        problem = ParameterProblem(spec, keys, points, traces, PHYSICAL_CHANNELS)
+        problem.fit(channels)                             # builds and caches the Ipopt solver
+        built = time.perf_counter() - start
+        fs = problem.free_set
+        model = EngineLossModel(spec, ModelOptions(n_samples=180), free=fs.physical_keys)
+        m, n_factors = len(points), len(fs.factor_keys)
+        args, _ = model.arguments(points, traces)
+        mapped, base = model.mapped(m), np.asarray(spec.calibration.vector(), float)
+        rows = [COMPONENTS.index(c) for c in PHYSICAL_CHANNELS[1:]]
+        y, sigma = (np.concatenate([v[i] for v in channels.values()]) for i in (0, 1))
+        calls = {"n": 0}
+
+        def residual(x):
+            calls["n"] += 1
+            theta = x * fs.scale()
+            factors = base.copy()
+            factors[list(fs.factor_index)] = theta[:n_factors]
+            out = mapped(**{**args, "factors": np.repeat(factors[:, None], m, axis=1),
+                            "params": np.repeat(theta[n_factors:, None], m, axis=1)})
+            modelled = np.concatenate([np.asarray(out["N_total"]).ravel(), np.asarray(out["power"])[rows].ravel()])
+            return (modelled - y) / sigma
+
+        def scipy_fd():
+            sol = least_squares(residual, fs.theta0 / fs.scale(), jac="2-point", method="trf",
+                                bounds=(fs.lower / fs.scale(), fs.upper / fs.scale()), xtol=1e-12, ftol=1e-12,
+                                gtol=1e-12)
+            return sol.x * fs.scale()
+
+        scipy_fd()
+        fit = problem.fit(channels)
+        notes.extend([f"NLP build (symbolic Jacobian of the mapped model, Ipopt) {built:.2f} s, once per design "
+                      f"(outside the timing of the first candidate); Ipopt {fit.fit.iterations} iterations",
+                      f"scipy evaluated the 28-point model {calls['n']} times per fit (FD Jacobian: "
+                      f"{len(keys) + 1} per iteration)"])
+        return {"baseline": scipy_fd, "cached": lambda: problem.fit(channels).fit.values,
+                "fresh": lambda: ParameterProblem(spec, keys, points, traces, PHYSICAL_CHANNELS).fit(
+                    channels).fit.values}
+
+    notes: list[str] = []
+    run = lazy(setup, ["baseline", "cached", "fresh"])
+    return Case(
+        name="calibration_physical_28pts_180",
+        description=f"fit of {', '.join(PHYSICAL_TRUTH)} to {', '.join(PHYSICAL_CHANNELS)} of a virtual engine "
+                    "(180 samples): nonlinear in the physical parameters, every iteration evaluates the model",
+        baseline_name="scipy least_squares, FD Jacobian of the compiled model", baseline=run["baseline"],
+        candidates={"ParameterProblem.fit, exact Jacobian (NLP built once)": run["cached"],
+                    "ParameterProblem + fit, exact Jacobian (NLP built in the call)": run["fresh"]},
+        rtol=RTOL, notes=notes)
+
+
 #: forward-difference step of the numpy baseline's input derivatives, relative to each input (its error
 #: against the exact derivative is ≤ 1e-6 relative on these points; central differences are not needed)
 FD_STEP = 1e-6
@@ -229,4 +312,4 @@ def end_to_end_case() -> Case:
 
 
 def cases() -> list[Case]:
-    return [fit_case(), blackbox_case(), end_to_end_case()]
+    return [fit_case(), blackbox_case(), end_to_end_case(), physical_case()]

@@ -254,6 +254,12 @@ class _Problem:
 
 
 _SOLVERS: dict[tuple, tuple[ca.Function, ca.Function]] = {}
+#: Ipopt options of the fits through the whole model (physical parameters free, MX): ∇f of such residuals has a
+#: roundoff floor near 1e-11 (measured: from there on the line search backtracks 5-15 times per iteration and
+#: gains nothing), so tol = 1e-10; the adaptive barrier update instead of the monotone one from μ = 0.1.
+#: Measured on 4 free keys (28 points, 180 samples): 20 → 8 iterations, 109 → 9 objective evaluations, the
+#: same optimum to 1e-8
+_THROUGH_MODEL = {"ipopt.tol": 1e-10, "ipopt.mu_strategy": "adaptive"}
 _SOLVER_CACHE_SIZE = 16
 
 
@@ -270,8 +276,15 @@ def _build(problem: _Problem, options: CalibrationOptions) -> tuple[ca.Function,
     g = problem.constraints(theta) if problem.constraints is not None else sym(0, 1)
     nlp = {"x": x, "p": data, "f": f, "g": g}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
+            **(_THROUGH_MODEL if problem.symbolic == "MX" else {}),
             **{f"ipopt.{k}": v for k, v in options.ipopt.items()}}
     jac = ca.jacobian(r, x)
+    r_jac = ca.Function("r_jac", [x, data], [r, jac])
+    if problem.symbolic == "MX":                  # one sweep through the model per point for ∇f, JᵀJ and the report
+        r_jac = _OncePerPoint(r_jac)
+        r, jac = r_jac(x, data)
+        opts["grad_f"] = ca.Function("nlp_grad_f", [x, data], [0.5 * ca.sumsqr(r) / m, jac.T @ r / m], ["x", "p"],
+                                     ["f", "grad_f_x"])
     if options.hessian == "limited-memory":
         opts["ipopt.hessian_approximation"] = "limited-memory"
     elif options.hessian == "gauss-newton":
@@ -279,7 +292,36 @@ def _build(problem: _Problem, options: CalibrationOptions) -> tuple[ca.Function,
         opts["hess_lag"] = ca.Function("nlp_hess_l", {"x": x, "p": data, "lam_f": lam_f, "lam_g": lam_g,
                                                       "hess_gamma_x_x": lam_f * ca.triu(jac.T @ jac) / m},
                                        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-    return ca.nlpsol("calibration", "ipopt", nlp, opts), ca.Function("r_jac", [x, data], [r, jac])
+    return ca.nlpsol("calibration", "ipopt", nlp, opts), r_jac
+
+
+class _OncePerPoint(ca.Callback):
+    """``r_jac`` (x, data) → (r, ∂r/∂x), evaluated once per distinct (x, data): Ipopt asks for ∇f = Jᵀr/m and for
+    the Gauss-Newton Hessian JᵀJ/m at the same iterate, and the report for J at the optimum; for a fit through the
+    whole model (one forward sweep per free parameter) that is one Jacobian per iterate instead of two or three."""
+
+    def __init__(self, r_jac: ca.Function):
+        ca.Callback.__init__(self)
+        self._f, self._key, self._out = r_jac, None, None
+        self.construct("r_jac_once", {})
+
+    def get_n_in(self) -> int:
+        return 2
+
+    def get_n_out(self) -> int:
+        return 2
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        return self._f.sparsity_in(i)
+
+    def get_sparsity_out(self, i: int) -> ca.Sparsity:
+        return self._f.sparsity_out(i)
+
+    def eval(self, arg: list) -> list:
+        key = b"".join(np.asarray(a, float).tobytes() for a in arg)
+        if key != self._key:
+            self._key, self._out = key, self._f(*arg)
+        return self._out
 
 
 def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | None) -> dict:

@@ -424,3 +424,20 @@ def test_calibrate_few_points_of_a_virtual_bench_recovers_the_overall_factor(set
     with pytest.warns(cal.CalibrationWarning):
         lo, hi = cal.calibrate(noisy, model, interring=sub_inter).interval("friction_scale")
     assert 0.0 < lo < hi and hi - lo < 1.0
+
+
+def test_jacobian_once_per_point_follows_every_new_point():
+    """The per-iterate cache of fits through the model (`calibration._OncePerPoint`) must give r and ∂r/∂x of
+    the point asked for, never a stale one: r = (x² − y)·w, ∂r/∂x = 2x·w in closed form, points revisited."""
+    import casadi as ca
+
+    x, data = ca.MX.sym("x", 2), ca.MX.sym("data", 4)
+    r = (x**2 - data[:2]) * data[2:]
+    once = cal._OncePerPoint(ca.Function("r_jac", [x, data], [r, ca.jacobian(r, x)]))
+    y, w = np.array([1.0, -2.0]), np.array([0.5, 3.0])
+    for point in ([1.0, 2.0], [3.0, -1.0], [1.0, 2.0], [1.0, 2.0]):
+        p = np.array(point)
+        for d in (np.r_[y, w], np.r_[y + 1.0, w]):
+            got_r, got_j = once(p, d)
+            np.testing.assert_array_equal(np.asarray(got_r).ravel(), (p**2 - d[:2]) * d[2:])
+            np.testing.assert_array_equal(np.asarray(ca.densify(got_j)), np.diag(2.0 * p * d[2:]))
