@@ -255,11 +255,11 @@ class _Problem:
 
 _SOLVERS: dict[tuple, tuple[ca.Function, ca.Function]] = {}
 #: Ipopt options of the fits through the whole model (physical parameters free, MX): ∇f of such residuals has a
-#: roundoff floor near 1e-11 (measured: from there on the line search backtracks 5-15 times per iteration and
-#: gains nothing), so tol = 1e-10; the adaptive barrier update instead of the monotone one from μ = 0.1.
-#: Measured on 4 free keys (28 points, 180 samples): 20 → 8 iterations, 109 → 9 objective evaluations, the
+#: roundoff floor near 1e-11 (measured: below it the line search backtracks 5-15 times per iteration and gains
+#: nothing), so one iterate within 1e-10 ends the solve (status Solved_To_Acceptable_Level); tol stays 1e-12.
+#: Measured on 4 free keys (28 points, 180 samples): 20 → 11 iterations, 109 → 17 objective evaluations, the
 #: same optimum to 1e-8
-_THROUGH_MODEL = {"ipopt.tol": 1e-10, "ipopt.mu_strategy": "adaptive"}
+_THROUGH_MODEL = {"ipopt.acceptable_tol": 1e-10, "ipopt.acceptable_iter": 1}
 _SOLVER_CACHE_SIZE = 16
 
 
