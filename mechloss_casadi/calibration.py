@@ -59,6 +59,7 @@ from .engine.spec import EngineSpec, spec_to_toml
 from .errors import DataError, SolverError, SpecError
 from .model import COMPONENTS, FRICTION, EngineLossModel, component_factors
 from .units import from_si, to_si
+from .zero_copy import ZeroCopy
 
 HESSIANS: tuple[str, ...] = ("gauss-newton", "exact", "limited-memory")
 WEIGHTINGS: tuple[str, ...] = ("uncertainty", "relative")
@@ -582,16 +583,16 @@ def _input_sigma(bench: BenchData, model: EngineLossModel, points: pd.DataFrame,
 
 
 @functools.lru_cache(maxsize=4)
-def _input_gradient(model: EngineLossModel, m: int) -> ca.Function:
+def _input_gradient(model: EngineLossModel, m: int) -> ZeroCopy:
     """∂N_total/∂u of the measured model inputs u (`MODEL_INPUT_CHANNELS`, one reverse sweep) mapped over
-    ``m`` points (2 threads), built once per model and m."""
+    ``m`` points (2 threads), built once per model and m; called on numpy memory (`zero_copy.ZeroCopy`)."""
     f = model.function
     sym = {name: ca.MX.sym(name, *f.size_in(name)) for name in f.name_in()}
     total = f.call(sym)["N_total"]
     u = [sym[n] for n in MODEL_INPUT_CHANNELS]
-    grad = ca.Function("loss_input_gradient", list(sym.values()), [ca.jacobian(total, ca.vertcat(*u))],
+    grad = ca.Function("loss_input_gradient", list(sym.values()), [ca.densify(ca.jacobian(total, ca.vertcat(*u)))],
                        list(sym), ["grad"])
-    return grad.map(m, "thread", 2) if m > 1 else grad
+    return ZeroCopy(grad.map(m, "thread", 2) if m > 1 else grad)
 
 
 def calibrate(bench: BenchData, model: EngineLossModel, *, options: CalibrationOptions | None = None,
