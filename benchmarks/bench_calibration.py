@@ -13,8 +13,13 @@ re-evaluates the whole CasADi model for every residual, against one model evalua
 It runs on a 180-sample grid (the 720-sample traces taken every 4th sample) to
 keep the baseline's many model evaluations affordable.
 
-Setup (not timed): loading the data and the blow-by labyrinth of the model for the inter-ring pressures take
-about 2 minutes once.
+End to end (`end_to_end_case`, the figure of issue 15): `calibrate(bench, model)` against the same job in numpy
+and scipy (`numpy_calibration`: `plain_numpy.raw_powers`, forward-difference input sigma, bounded
+`least_squares`, the reported statistics). Physical parameters free (`physical_case`): `ParameterProblem.fit`
+(exact Jacobian by AD) against `least_squares` with a finite-difference Jacobian of the compiled model.
+
+Setup (not timed, in each case's first call): loading the data and the blow-by labyrinth of the model for the
+inter-ring pressures take up to 2 minutes once.
 """
 
 from __future__ import annotations
