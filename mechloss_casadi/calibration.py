@@ -261,10 +261,16 @@ _SOLVERS: dict[tuple, tuple[ca.Function, ca.Function]] = {}
 #: Measured on 4 free keys (28 points, 180 samples): 20 → 11 iterations, 109 → 17 objective evaluations, the
 #: same optimum to 1e-8
 _THROUGH_MODEL = {"ipopt.acceptable_tol": 1e-10, "ipopt.acceptable_iter": 1}
+#: barrier updates tried in turn on the fits through the whole model (unless ``options.ipopt`` names one): the
+#: adaptive update first (4 free keys, 28 points: 8 iterations, was 11 with the monotone update), then Ipopt's
+#: monotone default when the adaptive one has not converged in 50 iterations (it does not on rank-deficient
+#: fits such as the coolant product k1·k2³/η, which the monotone update solves in 21)
+_BARRIERS: tuple[dict, ...] = ({"ipopt.mu_strategy": "adaptive", "ipopt.max_iter": 50}, {})
 _SOLVER_CACHE_SIZE = 16
 
 
-def _build(problem: _Problem, options: CalibrationOptions) -> tuple[ca.Function, ca.Function]:
+def _build(problem: _Problem, options: CalibrationOptions, attempt: Mapping[str, object] | None = None
+           ) -> tuple[ca.Function, ca.Function]:
     """Ipopt solver and residual/Jacobian function; y and σ are NLP parameters, so a solver is reused
     (cached by ``problem.key``) for new data on the same design, e.g. Monte Carlo over noise seeds."""
     p, m = len(problem.names), len(problem.measured)
@@ -277,7 +283,7 @@ def _build(problem: _Problem, options: CalibrationOptions) -> tuple[ca.Function,
     g = problem.constraints(theta) if problem.constraints is not None else sym(0, 1)
     nlp = {"x": x, "p": data, "f": f, "g": g}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
-            **(_THROUGH_MODEL if problem.symbolic == "MX" else {}),
+            **(_THROUGH_MODEL if problem.symbolic == "MX" else {}), **(attempt or {}),
             **{f"ipopt.{k}": v for k, v in options.ipopt.items()}}
     jac = ca.jacobian(r, x)
     r_jac = ca.Function("r_jac", [x, data], [r, jac])
@@ -325,6 +331,21 @@ class _OncePerPoint(ca.Callback):
         return self._out
 
 
+def _solver(problem: _Problem, options: CalibrationOptions, attempt: Mapping[str, object]
+            ) -> tuple[ca.Function, ca.Function]:
+    """The solver of ``problem`` with the Ipopt options ``attempt`` (cached by ``problem.key``)."""
+    key = None if problem.key is None else (problem.key, repr(options.hessian), repr(sorted(options.ipopt.items())),
+                                            repr(sorted(attempt.items())))
+    built = _SOLVERS.get(key) if key is not None else None
+    if built is None:
+        built = _build(problem, options, attempt)
+        if key is not None:
+            if len(_SOLVERS) >= _SOLVER_CACHE_SIZE:
+                _SOLVERS.pop(next(iter(_SOLVERS)))
+            _SOLVERS[key] = built
+    return built
+
+
 def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | None) -> dict:
     """Solve the least-squares NLP with Ipopt; raise `SolverError` with Ipopt's status on failure."""
     p = len(problem.names)
@@ -338,26 +359,23 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
     bad = [n for n, lo, hi in zip(problem.names, problem.lower, problem.upper, strict=True) if not lo <= hi]
     if bad:
         raise SpecError(f"bounds of {bad}: lower > upper")
-    key = None if problem.key is None else (problem.key, repr(options.hessian), repr(sorted(options.ipopt.items())))
-    built = _SOLVERS.get(key) if key is not None else None
-    if built is None:
-        built = _build(problem, options)
-        if key is not None:
-            if len(_SOLVERS) >= _SOLVER_CACHE_SIZE:
-                _SOLVERS.pop(next(iter(_SOLVERS)))
-            _SOLVERS[key] = built
-    solver, r_jac = built
     data = np.concatenate([problem.measured, 1.0 / problem.sigma])
     lbx, ubx = problem.lower / problem.nominal, problem.upper / problem.nominal
     x0 = np.clip(np.ones(p) if start is None else np.asarray(start, float) / problem.nominal, lbx, ubx)
-    t0 = time.perf_counter()
-    try:
-        sol = solver(x0=x0, p=data, lbx=lbx, ubx=ubx, lbg=0.0, ubg=np.inf)
-    except RuntimeError as exc:
-        raise SolverError(f"Ipopt failed on the calibration NLP ({exc})", status="casadi_error") from None
-    wall = time.perf_counter() - t0
-    st = solver.stats()
-    if not st["success"]:
+    attempts = _BARRIERS if problem.symbolic == "MX" and "mu_strategy" not in options.ipopt else ({},)
+    wall = 0.0
+    for attempt in attempts:
+        solver, r_jac = _solver(problem, options, attempt)
+        t0 = time.perf_counter()
+        try:
+            sol = solver(x0=x0, p=data, lbx=lbx, ubx=ubx, lbg=0.0, ubg=np.inf)
+        except RuntimeError as exc:
+            raise SolverError(f"Ipopt failed on the calibration NLP ({exc})", status="casadi_error") from None
+        wall += time.perf_counter() - t0
+        st = solver.stats()
+        if st["success"]:
+            break
+    else:
         raise SolverError(f"Ipopt did not solve the calibration NLP of {list(problem.names)} after "
                           f"{st.get('iter_count')} iterations", status=st["return_status"],
                           stats={k: st[k] for k in ("return_status", "iter_count") if k in st})
