@@ -355,6 +355,10 @@ def main(argv: list[str] | None = None) -> int:
         text = str(exc) if isinstance(exc, MechlossError) else _os_error(exc)
         print(f"mechloss: error: {text}", file=sys.stderr)
         return 2 if isinstance(exc, MechlossError) else 1
+    except Exception:
+        if _received:                     # CasADi re-raises the signal's exception as its own RuntimeError
+            return _interrupted(_received[0])
+        raise
     finally:
         for s, handler in previous.items():
             signal.signal(s, handler)

@@ -226,3 +226,40 @@ def test_sigterm_during_an_ipopt_solve_is_an_interruption_not_a_solver_failure(t
     assert proc.returncode == 143, err
     assert err.strip().splitlines()[-1] == "mechloss: interrupted (SIGTERM); nothing partial was written"
     assert "Traceback" not in err and not out.exists() and _hidden(tmp_path) == []
+
+
+def _main_running(monkeypatch, command) -> None:
+    """`main` with every subcommand replaced by ``command``."""
+    from mechloss_casadi import cli
+
+    parser = cli.build_parser
+
+    def patched():
+        built = parser()
+        for action in built._subparsers._group_actions:
+            for sub in action.choices.values():
+                sub.set_defaults(func=command)
+        return built
+
+    monkeypatch.setattr(cli, "build_parser", patched)
+
+
+def test_a_signal_a_library_rewraps_is_still_an_interruption(monkeypatch, capsys):
+    """CasADi turns the exception the signal handler raises inside Ipopt into its own RuntimeError: with a
+    signal received it is the interruption (143, one line); without one the error propagates as it is."""
+    from mechloss_casadi import cli
+
+    def interrupted(_args):
+        cli._received.append(signal.SIGTERM)
+        raise RuntimeError("Error in Function::call for 'loss_nlp' [IpoptInterface]: KeyboardInterrupt")
+
+    _main_running(monkeypatch, interrupted)
+    assert main(["describe"]) == 143
+    assert capsys.readouterr().err.strip() == "mechloss: interrupted (SIGTERM); nothing partial was written"
+
+    def failing(_args):
+        raise RuntimeError("a bug")
+
+    _main_running(monkeypatch, failing)
+    with pytest.raises(RuntimeError, match="a bug"):
+        main(["describe"])
