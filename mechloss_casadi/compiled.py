@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import ctypes
 import ctypes.util
+import functools
 import hashlib
 import os
 import platform
@@ -48,6 +49,8 @@ LAYOUT = 2
 #: Elementary functions with vector variants in glibc's libmvec (``_ZGVbN2v_<name>``: since glibc 2.22 exp,
 #: log, pow, sin, cos; since 2.35 the others), declared SIMD-callable in the builds where libmvec has them.
 VECTOR_FUNCTIONS: tuple[str, ...] = ("exp", "log", "pow", "sin", "cos", "expm1", "log1p", "erf", "atan2", "tanh")
+#: Those of them with two arguments (vector ABI ``...vv_<name>``).
+BINARY: tuple[str, ...] = ("pow", "atan2")
 #: Prepended to the generated C of a vectorised build (gcc ``-include``): NaN-correct fmin/fmax as selects
 #: (the libm calls block vectorisation; C's fmin returns the other argument of a NaN, as these do).
 VECTOR_MATH = """#include <math.h>
@@ -115,21 +118,21 @@ def cache_key(f: ca.Function, cc: str, flags: tuple[str, ...]) -> str:
     return h.hexdigest()
 
 
+@functools.cache
 def vector_functions() -> tuple[str, ...]:
-    """The `VECTOR_FUNCTIONS` that this machine's libmvec provides (empty without libmvec)."""
+    """The `VECTOR_FUNCTIONS` that this machine's libmvec provides (empty without libmvec); looked up once."""
     try:
         mvec = ctypes.CDLL(ctypes.util.find_library("mvec") or "libmvec.so.1")
     except OSError:
         return ()
     return tuple(name for name in VECTOR_FUNCTIONS
-                 if hasattr(mvec, f"_ZGVbN2v{'v' if name in ('pow', 'atan2') else ''}_{name}"))
+                 if hasattr(mvec, f"_ZGVbN2v{'v' if name in BINARY else ''}_{name}"))
 
 
 def vector_header(functions: tuple[str, ...]) -> str:
     """`VECTOR_MATH` with an ``omp declare simd`` declaration of each of ``functions``."""
-    two = ("pow", "atan2")
     return VECTOR_MATH + "".join(f"#pragma omp declare simd notinbranch\ndouble {name}(double"
-                                 f"{', double' if name in two else ''});\n" for name in functions)
+                                 f"{', double' if name in BINARY else ''});\n" for name in functions)
 
 
 def compiled_function(f: ca.Function, cc: str, flags: tuple[str, ...] = FLAGS) -> ca.Function:

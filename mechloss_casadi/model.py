@@ -155,8 +155,9 @@ class EngineLossModel:
 
     @functools.cached_property
     def fast(self) -> ca.Function:
-        """``cycle_losses`` as the evaluations and NLPs call it: compiled C (with its derivatives) or, without
-        a compiler or with ``compiled=False``, ``function`` itself (CasADi's VM). Same inputs and outputs."""
+        """``cycle_losses`` as the numeric evaluations call it: compiled C (the value only; the NLPs differentiate
+        ``function``) or, without a compiler or with ``compiled=False``, ``function`` itself (CasADi's VM). Same
+        inputs and outputs."""
         return compiled_mod.fast_function(self.function, self.compiled)
 
     @property
