@@ -177,7 +177,7 @@ def physical_case() -> Case:
         keys = tuple(PHYSICAL_TRUTH)
         start = time.perf_counter()
         problem = ParameterProblem(spec, keys, points, traces, PHYSICAL_CHANNELS)
-        problem.fit(channels)                             # builds and caches the Ipopt solver
+        fit = problem.fit(channels)                       # builds and caches the Ipopt solver
         built = time.perf_counter() - start
         fs = problem.free_set
         model = EngineLossModel(spec, ModelOptions(n_samples=180), free=fs.physical_keys)
@@ -205,7 +205,6 @@ def physical_case() -> Case:
             return sol.x * fs.scale()
 
         scipy_fd()
-        fit = problem.fit(channels)
         notes.extend([f"NLP build (symbolic Jacobian of the mapped model, Ipopt) {built:.2f} s, once per design "
                       f"(outside the timing of the first candidate); Ipopt {fit.fit.iterations} iterations",
                       f"scipy evaluated the 28-point model {calls['n']} times per fit (FD Jacobian: "

@@ -72,7 +72,7 @@ FITS: tuple[str, ...] = ("auto", "all", "overall", "k_pis")
 #: name of the one overall friction factor of the "overall" fit
 OVERALL = "friction_scale"
 #: measured point channels that are also model inputs (their uncertainty enters through ∂ŷ/∂u)
-MODEL_INPUT_CHANNELS: tuple[str, ...] = MODEL_INPUTS[:5]   # the coolant flow only for an electric pump
+MODEL_INPUT_CHANNELS: tuple[str, ...] = tuple(n for n in MODEL_INPUTS if n != "coolant_flow")  # not a bench channel
 
 
 class CalibrationWarning(UserWarning):
@@ -269,10 +269,9 @@ _BARRIERS: tuple[dict, ...] = ({"ipopt.mu_strategy": "adaptive", "ipopt.max_iter
 _SOLVER_CACHE_SIZE = 16
 
 
-def _build(problem: _Problem, options: CalibrationOptions, attempt: Mapping[str, object] | None = None
-           ) -> tuple[ca.Function, ca.Function]:
-    """Ipopt solver and residual/Jacobian function; y and σ are NLP parameters, so a solver is reused
-    (cached by ``problem.key``) for new data on the same design, e.g. Monte Carlo over noise seeds."""
+def _pieces(problem: _Problem, options: CalibrationOptions) -> tuple[dict, dict, ca.Function]:
+    """The NLP, its solver options but the barrier attempt's, and the residual/Jacobian function; y and σ are NLP
+    parameters, so they serve new data on the same design, e.g. Monte Carlo over noise seeds."""
     p, m = len(problem.names), len(problem.measured)
     sym = ca.MX if problem.symbolic == "MX" else ca.SX
     x = sym.sym("x", p)
@@ -283,8 +282,7 @@ def _build(problem: _Problem, options: CalibrationOptions, attempt: Mapping[str,
     g = problem.constraints(theta) if problem.constraints is not None else sym(0, 1)
     nlp = {"x": x, "p": data, "f": f, "g": g}
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-12,
-            **(_THROUGH_MODEL if problem.symbolic == "MX" else {}), **(attempt or {}),
-            **{f"ipopt.{k}": v for k, v in options.ipopt.items()}}
+            **(_THROUGH_MODEL if problem.symbolic == "MX" else {})}
     jac = ca.jacobian(r, x)
     r_jac = ca.Function("r_jac", [x, data], [r, jac])
     if problem.symbolic == "MX":                  # one sweep through the model per point for ∇f, JᵀJ and the report
@@ -299,7 +297,7 @@ def _build(problem: _Problem, options: CalibrationOptions, attempt: Mapping[str,
         opts["hess_lag"] = ca.Function("nlp_hess_l", {"x": x, "p": data, "lam_f": lam_f, "lam_g": lam_g,
                                                       "hess_gamma_x_x": lam_f * ca.triu(jac.T @ jac) / m},
                                        ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"])
-    return ca.nlpsol("calibration", "ipopt", nlp, opts), r_jac
+    return nlp, opts, r_jac
 
 
 class _OncePerPoint(ca.Callback):
@@ -331,14 +329,19 @@ class _OncePerPoint(ca.Callback):
         return self._out
 
 
-def _solver(problem: _Problem, options: CalibrationOptions, attempt: Mapping[str, object]
+def _solver(problem: _Problem, options: CalibrationOptions, attempt: Mapping[str, object], pieces: dict
             ) -> tuple[ca.Function, ca.Function]:
-    """The solver of ``problem`` with the Ipopt options ``attempt`` (cached by ``problem.key``)."""
+    """The Ipopt solver of ``problem`` with the barrier options ``attempt`` (the options' own Ipopt settings
+    win), and the residual/Jacobian function; cached by ``problem.key``. ``pieces``: the `_pieces` of this
+    solve, built at most once for all its attempts."""
     key = None if problem.key is None else (problem.key, repr(options.hessian), repr(sorted(options.ipopt.items())),
                                             repr(sorted(attempt.items())))
     built = _SOLVERS.get(key) if key is not None else None
     if built is None:
-        built = _build(problem, options, attempt)
+        if not pieces:
+            pieces["nlp"], pieces["opts"], pieces["r_jac"] = _pieces(problem, options)
+        opts = {**pieces["opts"], **attempt, **{f"ipopt.{k}": v for k, v in options.ipopt.items()}}
+        built = ca.nlpsol("calibration", "ipopt", pieces["nlp"], opts), pieces["r_jac"]
         if key is not None:
             if len(_SOLVERS) >= _SOLVER_CACHE_SIZE:
                 _SOLVERS.pop(next(iter(_SOLVERS)))
@@ -363,9 +366,9 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
     lbx, ubx = problem.lower / problem.nominal, problem.upper / problem.nominal
     x0 = np.clip(np.ones(p) if start is None else np.asarray(start, float) / problem.nominal, lbx, ubx)
     attempts = _BARRIERS if problem.symbolic == "MX" and "mu_strategy" not in options.ipopt else ({},)
-    wall = 0.0
+    wall, iterations, pieces = 0.0, 0, {}
     for attempt in attempts:
-        solver, r_jac = _solver(problem, options, attempt)
+        solver, r_jac = _solver(problem, options, attempt, pieces)
         t0 = time.perf_counter()
         try:
             sol = solver(x0=x0, p=data, lbx=lbx, ubx=ubx, lbg=0.0, ubg=np.inf)
@@ -373,6 +376,7 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
             raise SolverError(f"Ipopt failed on the calibration NLP ({exc})", status="casadi_error") from None
         wall += time.perf_counter() - t0
         st = solver.stats()
+        iterations += int(st["iter_count"])
         if st["success"]:
             break
     else:
@@ -381,7 +385,7 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
                           stats={k: st[k] for k in ("return_status", "iter_count") if k in st})
     r_opt, j_x = (np.asarray(v, float) for v in r_jac(sol["x"], data))
     return {"x": np.asarray(sol["x"], float).ravel(), "r": r_opt.ravel(), "J_x": j_x, "wall": wall,
-            "status": st["return_status"], "iterations": int(st["iter_count"])}
+            "status": st["return_status"], "iterations": iterations}
 
 
 def _fit(problem: _Problem, options: CalibrationOptions, start, cls=FitResult, strict: bool = False,

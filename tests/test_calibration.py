@@ -428,16 +428,44 @@ def test_calibrate_few_points_of_a_virtual_bench_recovers_the_overall_factor(set
 
 def test_jacobian_once_per_point_follows_every_new_point():
     """The per-iterate cache of fits through the model (`calibration._OncePerPoint`) must give r and ∂r/∂x of
-    the point asked for, never a stale one: r = (x² − y)·w, ∂r/∂x = 2x·w in closed form, points revisited."""
+    the point asked for, never a stale one, and evaluate the model once per point asked for twice in a row:
+    r = (x² − y)·w, ∂r/∂x = 2x·w in closed form, points revisited."""
     import casadi as ca
+
+    class Counting(ca.Callback):
+        def __init__(self, f):
+            ca.Callback.__init__(self)
+            self.f, self.calls = f, 0
+            self.construct("counting", {})
+
+        def get_n_in(self):
+            return 2
+
+        def get_n_out(self):
+            return 2
+
+        def get_sparsity_in(self, i):
+            return self.f.sparsity_in(i)
+
+        def get_sparsity_out(self, i):
+            return self.f.sparsity_out(i)
+
+        def eval(self, arg):
+            self.calls += 1
+            return self.f(*arg)
 
     x, data = ca.MX.sym("x", 2), ca.MX.sym("data", 4)
     r = (x**2 - data[:2]) * data[2:]
-    once = cal._OncePerPoint(ca.Function("r_jac", [x, data], [r, ca.jacobian(r, x)]))
+    counted = Counting(ca.Function("r_jac", [x, data], [r, ca.jacobian(r, x)]))
+    once = cal._OncePerPoint(counted)
     y, w = np.array([1.0, -2.0]), np.array([0.5, 3.0])
+    asked = 0
     for point in ([1.0, 2.0], [3.0, -1.0], [1.0, 2.0], [1.0, 2.0]):
         p = np.array(point)
         for d in (np.r_[y, w], np.r_[y + 1.0, w]):
-            got_r, got_j = once(p, d)
-            np.testing.assert_array_equal(np.asarray(got_r).ravel(), (p**2 - d[:2]) * d[2:])
-            np.testing.assert_array_equal(np.asarray(ca.densify(got_j)), np.diag(2.0 * p * d[2:]))
+            for _ in range(2):                    # ∇f and the Hessian ask at the same iterate
+                got_r, got_j = once(p, d)
+                np.testing.assert_array_equal(np.asarray(got_r).ravel(), (p**2 - d[:2]) * d[2:])
+                np.testing.assert_array_equal(np.asarray(ca.densify(got_j)), np.diag(2.0 * p * d[2:]))
+            asked += 1
+    assert counted.calls == asked

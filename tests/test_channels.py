@@ -10,8 +10,8 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from mechloss_casadi import bench, calibration, codegen, load_engine, model
-from mechloss_casadi.channels import CHANNELS, MODEL_INPUTS, P_CYL
+from mechloss_casadi import bench, codegen, load_engine, model
+from mechloss_casadi.channels import CHANNELS, P_CYL
 from mechloss_casadi.engine.trace_checks import P_MAX_LIMIT_PA
 from mechloss_casadi.errors import DataError
 from mechloss_casadi.optimisation import OptimisationLimits
@@ -46,7 +46,6 @@ def test_every_reader_follows_a_change_of_the_vocabulary(monkeypatch, spec):
     m = model.EngineLossModel(spec, model.ModelOptions(n_samples=36))
     m.evaluate(si)
     assert "<= 1500.0" in codegen._c_check("speed", "x")
-    assert MODEL_INPUTS[:5] == calibration.MODEL_INPUT_CHANNELS and model.POINT_INPUTS == MODEL_INPUTS
     monkeypatch.setitem(CHANNELS, "speed", dataclasses.replace(CHANNELS["speed"], high=300.0))  # 2865 rpm
     message = r"point 'b', column 'speed_rpm' = 3000: crank speed outside the physical range 9.5493–2864.8 rpm"
     with pytest.raises(DataError, match=message):
@@ -66,7 +65,7 @@ def test_problem_and_limit_files_take_their_plausible_ranges_from_the_vocabulary
     assert limits["rail_table_speeds_rpm"] == CHANNELS["speed"].in_unit("rpm")
     points = {key: meta["plausible"] for key, meta in leaf_keys(PointsSection)}
     assert points["speeds_rpm"] == CHANNELS["speed"].in_unit("rpm")
-    assert P_MAX_LIMIT_PA == P_CYL.high == 300e5                 # the bench's 300 bar trace limit
+    assert P_MAX_LIMIT_PA == 300e5                               # the bench's 300 bar trace limit
 
 
 def test_no_other_module_declares_a_channel_range():
