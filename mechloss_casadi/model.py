@@ -203,7 +203,7 @@ class EngineLossModel:
         args = {name: link(point, traces) for name, link in self._links.items() if name in fed}
         if self.free:
             args["parameters__values"] = params
-        out = self._outside(raw.call(args), params)
+        out = self._outside(raw.call(args, True, False), params)   # inlined: derivatives see one flat graph
         raw_power = ca.vertcat(*[out[f"{c}__power"] for c in COMPONENTS])
         power = ca.vertcat(*component_factors(k, point["speed"])) * raw_power
         n_fr = ca.sum1(power[:len(FRICTION)])

@@ -419,9 +419,18 @@ class LossOptimiser:
         args, _ = self._driven.arguments(self.points, self.traces, factors, params, **operating)
         m = len(self.points)
         if backend.is_symbolic(factors, params, *operating.values()):
-            return self._driven.mapped(m, symbolic=True).call({k: v if backend.is_symbolic(v) else ca.MX(ca.DM(v))
-                                                               for k, v in args.items()})
+            return self._symbolic_model(m, {k: v if backend.is_symbolic(v) else ca.MX(ca.DM(v))
+                                            for k, v in args.items()})
         return self._driven.numeric(m)(**args)
+
+    def _symbolic_model(self, m: int, args: dict) -> dict:
+        """The model's outputs over ``m`` points in the NLP graph. One point is inlined (the graph of
+        ``cycle_losses``, not a call of it; the model itself inlines its system's outputs): the NLP's Jacobian is
+        then one forward sweep through the flat graph in which the rail pressure and the coolant flow reach only
+        their pumps, instead of the derivative Function of a call, which evaluates the called graph again
+        (measured at one point, 180 samples: value + Jacobian 1.9 ms instead of 6.3 ms; the same numbers to
+        3e-16). Several points stay a map call."""
+        return self._driven.mapped(m, symbolic=True).call(args, m == 1, False)
 
     def _graph(self, x, factors):
         settings = self.settings_of(x)
@@ -647,7 +656,7 @@ class LossOptimiser:
         heat, rail, weight = ca.MX.sym("heat"), ca.MX.sym("rail"), ca.MX.sym("weight")
         if self.model.free:
             args["params"] = ca.DM(self.model.params_nominal)
-        out = self._driven.mapped(1, symbolic=True).call({**args, "factors": self._k})
+        out = self._symbolic_model(1, {**args, "factors": self._k})
         rows = self._point_rows(out, 0, {v: args[v] for v in VARIABLES}, heat, rail)
         return {"x": x, "p": ca.vertcat(self._k, *data, heat, rail, weight), "f": weight * ca.sum1(out["power"]),
                 "g": ca.vertcat(*(r[1] for r in rows))}

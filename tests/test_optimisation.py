@@ -4,6 +4,7 @@ References are independent of the NLP assembly: finite differences of the numeri
 rail/coolant relations, numpy least squares, and re-evaluation of the model on a temperature grid.
 """
 
+import casadi as ca
 import numpy as np
 import pandas as pd
 import pytest
@@ -103,6 +104,27 @@ def test_kkt_at_optimum_by_finite_differences(full, point):
     inactive = res.constraints[~res.constraints["active"]]
     assert (inactive["min_margin"] > 1e-3).all()
     assert set(res.active_set) == {"coolant_rise@n2500_l25", "rail_requirement@n2500_l25"}
+
+
+def test_nlp_jacobian_equals_central_differences(full):
+    """The exact Jacobian of the one-point NLP (objective and the five aggregated rows over T_oil, p_rail and the
+    coolant flow, through the inlined model graph) equals central differences of its value off the optimum;
+    the rail pressure and the coolant flow reach only the objective and their own rows."""
+    opt, res = full
+    factors = opt.model.spec.calibration.vector()
+    x = res.x + np.array([0.31, 0.05, -0.04])              # 3.1 K, 50 bar, -0.04 l/s away from the optimum
+    jac = opt.function.jacobian()(x, factors, 0, 0)
+    exact = np.vstack([np.asarray(jac[0]), np.asarray(ca.densify(jac[2]))])
+
+    def value(y):
+        objective, g = opt.function(y, factors)
+        return np.r_[float(objective), np.asarray(g).ravel()]
+
+    h = 1e-5                                               # scaled: 0.1 mK, 1 kPa, 1e-8 m³/s
+    central = np.column_stack([(value(x + h * e) - value(x - h * e)) / (2 * h) for e in np.eye(3)])
+    assert np.allclose(exact, central, rtol=1e-6, atol=1e-8 * np.abs(exact).max())
+    assert np.all(exact[1:4, 1:] == 0.0) and exact[4, 1] == 0.0 and exact[5, 2] == 0.0
+    assert np.all(exact[0] != 0.0) and np.all(exact[1:4, 0] != 0.0)
 
 
 def test_multiplier_of_active_temperature_limit(model, point, oil_result):

@@ -243,7 +243,8 @@ class System:
         else:
             x_sol, norm = x, ca.MX(0.0)
         out = ca.Function(f"{name}_outputs", [x, *ins], list(pieces.outputs.values()))
-        outs = out.call([x_sol, *ins]) if pieces.outputs else []
+        # inlined, not a call: a call's derivative is a Function that evaluates the whole output graph again
+        outs = out.call([x_sol, *ins], True, False) if pieces.outputs else []
         # a forgotten input (or a non-uniform array parameter left out) gives NaN, never a silent 0
         defaults = [math.nan] * len(pieces.inputs) + [float(v.flat[0]) if np.all(v == v.flat[0]) else math.nan
                                                       for v in pieces.parameter_values.values()]
