@@ -50,6 +50,7 @@ import numpy as np
 import pandas as pd
 
 from .backend import finite
+from .cycle import cycles_per_second
 from .errors import DataError, SpecError
 from .schema import Section, param
 from .units import from_si, to_si
@@ -195,9 +196,7 @@ def mean_piston_speed(stroke: float, speed) -> np.ndarray:
 
 def fmep_to_power(fmep, displacement: float, speed, strokes: int = 4) -> np.ndarray:
     """Power [W] of a mean effective pressure [Pa]: P = fmep·V_d·(ω/2π)·(2/strokes) (Heywood 1988 §2.7)."""
-    if strokes not in (2, 4):
-        raise SpecError(f"strokes = {strokes!r}: must be 2 or 4")
-    return np.asarray(fmep, dtype=float) * displacement * np.asarray(speed, dtype=float) / (math.pi * strokes)
+    return np.asarray(fmep, dtype=float) * displacement * cycles_per_second(np.asarray(speed, dtype=float), strokes)
 
 
 def _positive(name: str, values) -> np.ndarray:

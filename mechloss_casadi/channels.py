@@ -13,7 +13,7 @@ engine's business (`EngineSpec.absent_inputs`).
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -105,6 +105,14 @@ MODEL_INPUTS: tuple[str, ...] = ("speed", "fuel", "T_oil", "T_coolant", "p_rail"
 def file_range(name: str, unit: str) -> tuple[float, float]:
     """Physical range of channel ``name`` in a file unit (for the plausible range of a TOML key)."""
     return CHANNELS[name].in_unit(unit)
+
+
+def check_absent(columns, absent: Mapping[str, str] | None, where: str) -> None:
+    """Refuse a channel the engine does not have (a coolant temperature of an air-cooled engine, ...)."""
+    for name in columns:
+        stem = str(name)
+        if stem in (absent or {}):
+            raise DataError(f"{where}: channel {stem!r} given, but {absent[stem]}; drop the column")
 
 
 def split_column(column: str, where: str) -> tuple[str, str]:

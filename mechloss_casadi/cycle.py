@@ -18,6 +18,14 @@ import numpy as np
 from .errors import SpecError
 
 
+def cycles_per_second(speed, strokes: int):
+    """Engine cycles per second at crank speed ``speed`` [rad/s]: ω/(2π)·2/strokes, one cycle per two
+    revolutions of a 4-stroke and per revolution of a 2-stroke (Heywood 1988 §2.7); numpy or CasADi."""
+    if strokes not in (2, 4):
+        raise SpecError(f"strokes = {strokes!r}: must be 2 or 4")
+    return speed / (2.0 * math.pi) * 2.0 / strokes
+
+
 @dataclass(frozen=True)
 class CycleGrid:
     """Uniform periodic crank-angle grid of ``n_samples`` points over one cycle of ``strokes`` strokes."""

@@ -31,12 +31,13 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from .bench import BenchData, parse_uncertainty
+from .bench import BenchData, experimental, parse_uncertainty
 from .engine.factors import FACTOR_NAMES
 from .engine.spec import EngineSpec
 from .errors import DataError
 from .identification import FreeSet, free_set
 from .model import COMPONENTS, EngineLossModel, ModelOptions, active_components
+from .sensitivity import point_jacobians
 from .virtual_bench import Noise
 
 #: which channels the bench will measure: the total loss, or each component's power (strip-down)
@@ -71,53 +72,47 @@ def point_information(spec: EngineSpec, free: Sequence[str], points: pd.DataFram
     """`PointInformation` of the SI ``points`` (`points.points_from_frame`) for the keys ``free``, on
     synthetic traces unless ``traces`` are given. ``uncertainty``: the bench's ``[uncertainty]`` table
     (1-sigma, default [T18] Table 2, `bench.parse_uncertainty`)."""
-    if channels not in CHANNEL_SETS:
-        raise DataError(f"channels = {channels!r}: must be one of {list(CHANNEL_SETS)}")
     fs = free_set(spec, free)
     model = EngineLossModel(spec, ModelOptions(n_samples=n_samples), free=fs.physical_keys)
+    return _information(model, fs, points, channels, traces, uncertainty)
+
+
+def _information(model: EngineLossModel, fs: FreeSet, points: pd.DataFrame, channels: str,
+                 traces: Mapping[str, np.ndarray] | None, uncertainty: Mapping[str, float] | None) -> PointInformation:
+    """`point_information` on a model already built for ``fs``."""
+    if channels not in CHANNEL_SETS:
+        raise DataError(f"channels = {channels!r}: must be one of {list(CHANNEL_SETS)}")
     points = points.reset_index(drop=True)
     m = len(points)
     args, full = model.arguments(points, None if traces is None else dict(traces))
-    f = model.function
-    outs = ["N_total", "power", "jac:N_total:factors", "jac:power:factors"]
+    output = "N_total" if channels == "total" else "power"
+    res = point_jacobians(model, args, m, [output], ("factors", "params") if fs.physical else ("factors",))
+    rows = 1 if channels == "total" else len(COMPONENTS)
+    # ∂(output)/∂θ (points, rows, keys): the free factors' columns, then the free parameters'
+    parts = [res[f"jac_{output}_factors"].reshape(rows, m, len(FACTOR_NAMES))[:, :, list(fs.factor_index)]]
     if fs.physical:
-        outs += ["jac:N_total:params", "jac:power:params"]
-    jac = f.factory("design_jacobian", f.name_in(), outs)
-    res = {k: np.asarray(v) for k, v in (jac.map(m, "thread", 2) if m > 1 else jac)(**args).items()}
-    k = len(FACTOR_NAMES)
-    n_c = len(COMPONENTS)
-
-    def block(name: str, rows: int) -> np.ndarray:
-        """∂(output)/∂θ (points, rows, keys): factor columns, then the free parameters' columns."""
-        d_k = res[f"jac_{name}_factors"].reshape(rows, m, k)[:, :, list(fs.factor_index)]
-        parts = [d_k]
-        if fs.physical:
-            parts.append(res[f"jac_{name}_params"].reshape(rows, m, len(fs.physical)))
-        return np.moveaxis(np.concatenate(parts, axis=2), 1, 0)
-
-    total = res["N_total"].reshape(m)
+        parts.append(res[f"jac_{output}_params"].reshape(rows, m, len(fs.physical)))
+    d = np.moveaxis(np.concatenate(parts, axis=2), 1, 0)
     if channels == "total":
         omega = points["speed"].to_numpy(float)
-        probe = BenchData(points.drop(columns=["coolant_flow"]).fillna({"T_coolant": 0.0, "p_rail": 0.0})
-                          .assign(torque=0.0), full["p_cyl"], spec.geometry, model.grid)
-        torque = (probe.indicated_power() - total) / omega                # [T18 Eq. 1]
-        bench = BenchData(probe.points.assign(torque=torque), full["p_cyl"], spec.geometry, model.grid,
+        indicated = experimental.indicated_power(model.spec.geometry, model.grid, full["p_cyl"], omega)
+        torque = (indicated - res["N_total"].reshape(m)) / omega                # [T18 Eq. 1]
+        bench = BenchData(points.drop(columns=["coolant_flow"]).fillna({"T_coolant": 0.0, "p_rail": 0.0})
+                          .assign(torque=torque), full["p_cyl"], model.spec.geometry, model.grid,
                           parse_uncertainty(uncertainty))
         sigma = bench.experimental_loss_sigma()[:, None]
-        d = block("N_total", 1)
-        names = ("N_total",)
+        names: tuple[str, ...] = ("N_total",)
     else:
-        present = [i for i, c in enumerate(COMPONENTS) if c in active_components(spec)]
-        power = res["power"].reshape(n_c, m).T[:, present]
-        sigma = np.maximum(Noise().component_relative * np.abs(power), 1e-3)
-        d = block("power", n_c)[:, present, :]
+        present = [i for i, c in enumerate(COMPONENTS) if c in active_components(model.spec)]
+        sigma = Noise().component_sigma(res["power"].reshape(len(COMPONENTS), m).T[:, present])
+        d = d[:, present, :]
         names = tuple(COMPONENTS[i] for i in present)
     scale = fs.scale()
-    rows = d * scale[None, None, :] / sigma[:, :, None]
-    if not np.all(np.isfinite(rows)):
+    rows_scaled = d * scale[None, None, :] / sigma[:, :, None]
+    if not np.all(np.isfinite(rows_scaled)):
         raise DataError("experiment design: non-finite sensitivities at points "
-                        f"{list(points['point_id'][~np.isfinite(rows).all(axis=(1, 2))])}")
-    return PointInformation(fs, scale, names, rows)
+                        f"{list(points['point_id'][~np.isfinite(rows_scaled).all(axis=(1, 2))])}")
+    return PointInformation(fs, scale, names, rows_scaled)
 
 
 def log_det(fisher: np.ndarray) -> float:
@@ -197,12 +192,13 @@ def design_experiment(spec: EngineSpec, free: Sequence[str], candidates: pd.Data
     ``reference`` points (default: the engine map of [T18 Table 3], `points.reference_map`)."""
     from .points import reference_map
 
-    cand = point_information(spec, free, candidates, channels=channels, n_samples=n_samples,
-                             uncertainty=uncertainty)
+    fs = free_set(spec, free)
+    model = EngineLossModel(spec, ModelOptions(n_samples=n_samples), free=fs.physical_keys)
+    cand = _information(model, fs, candidates, channels, None, uncertainty)
     info = np.einsum("icj,ick->ijk", cand.rows, cand.rows)
     chosen = d_optimal(info, n)
     ref_points = reference_map(spec) if reference is None else reference
-    ref = point_information(spec, free, ref_points, channels=channels, n_samples=n_samples, uncertainty=uncertainty)
+    ref = _information(model, fs, ref_points, channels, None, uncertainty)
     if log_det(ref.fisher(range(len(ref.rows)))) == -np.inf:
         raise DataError(f"reference design of {len(ref.rows)} points cannot determine {list(cand.free.keys)} "
                         "(singular Fisher matrix); give a larger reference")

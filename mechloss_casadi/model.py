@@ -42,7 +42,7 @@ from .components.fuel_pump import fuel_pump_component
 from .components.oil_pump import oil_circuit_components
 from .components.piston import piston_component
 from .components.valvetrain import valvetrain_component
-from .cycle import CycleGrid
+from .cycle import CycleGrid, cycles_per_second
 from .engine import traces as engine_traces
 from .engine.dynamics import main_bearing_loads
 from .engine.factors import FACTOR_NAMES
@@ -147,6 +147,12 @@ class EngineLossModel:
         return [p.key for i, p in enumerate(self.free) if col[i + 1] == col[i]]
 
     @property
+    def symbolic_spec(self) -> tuple[ca.MX, EngineSpec]:
+        """The ``params`` symbol (SI, `free` order) and the spec written in it, as the model was built (the spec
+        itself when nothing is free)."""
+        return self._theta, self._symbolic
+
+    @property
     def parameters(self) -> pd.DataFrame:
         """Every leaf of the spec: key path, units, nominal (key unit and SI), SI bounds, whether it can be
         freed and why not (structural, trace-only, inactive in this engine, ...), whether it is free in this
@@ -209,7 +215,7 @@ class EngineLossModel:
         n_fr = ca.sum1(power[:len(FRICTION)])
         n_a = ca.sum1(power[len(FRICTION):])
         geom = self._symbolic.geometry
-        cycles_per_s = point["speed"] / (2.0 * math.pi) * 2.0 / geom.strokes
+        cycles_per_s = cycles_per_second(point["speed"], geom.strokes)
         fmep = power / (self._outside(geom.displacement, params) * cycles_per_s)
         fuel_power = point["fuel"] * self.spec.lower_heating_value
         outputs = {

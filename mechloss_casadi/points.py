@@ -31,7 +31,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .channels import POINT_ID, read_columns, read_ids
+from .channels import POINT_ID, check_absent, read_columns, read_ids
 from .components.coolant_pump import mechanical_flow
 from .engine.pressure import fuel_for_load
 from .engine.spec import EngineSpec
@@ -63,7 +63,7 @@ def points_from_frame(frame: pd.DataFrame, spec: EngineSpec, where: str = "opera
             raise DataError(f"{where}, row {int(empty[0])}, column {name + '_' + units[name]!r}: empty cell (a "
                             f"number is needed)")
     out = pd.DataFrame(columns, index=range(len(frame)))
-    _check_applicable(out, spec)
+    check_absent(out.columns, spec.absent_inputs(), where)
     if MOTORING in frame:
         _apply_motoring(out, frame[MOTORING])
     if "speed" not in out:
@@ -72,13 +72,6 @@ def points_from_frame(frame: pd.DataFrame, spec: EngineSpec, where: str = "opera
         raise DataError(f"{where}: need 'load_pct' or a fuel flow column such as 'fuel_g_per_s'")
     out.insert(0, POINT_ID, ids if ids is not None else [str(i) for i in range(len(frame))])
     return _fill_defaults(out, spec)
-
-
-def _check_applicable(table: pd.DataFrame, spec: EngineSpec) -> None:
-    """Refuse a coolant temperature or rail pressure for an engine that has no coolant or no rail."""
-    for quantity, reason in spec.absent_inputs().items():
-        if quantity in table:
-            raise DataError(f"operating points: column with {quantity} given, but {reason}; drop the column")
 
 
 def _apply_motoring(table: pd.DataFrame, column: pd.Series) -> None:

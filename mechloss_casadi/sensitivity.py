@@ -10,7 +10,8 @@ equations by the implicit-function theorem). The traces are inputs and stay fixe
 
 from __future__ import annotations
 
-import casadi as ca
+from collections.abc import Sequence
+
 import numpy as np
 import pandas as pd
 
@@ -21,11 +22,15 @@ from .model import COMPONENTS, EngineLossModel, active_components
 OUTPUT_UNITS = {"N_total": "W", **{c: "W" for c in COMPONENTS}, **{f"{c}_fmep": "bar" for c in COMPONENTS}}
 
 
-def _jacobian_function(model: EngineLossModel, components: bool) -> ca.Function:
-    """``cycle_losses`` inputs → (∂N_total/∂params, [∂power/∂params, ∂fmep/∂params], values)."""
-    outs = ["N_total", "power", "fmep"] if components else ["N_total"]
+def point_jacobians(model: EngineLossModel, args: dict, m: int, outputs: Sequence[str],
+                    wrt: Sequence[str] = ("params",)) -> dict[str, np.ndarray]:
+    """Exact ∂output/∂input (``jac_<output>_<input>``, CasADi's mapped layout: (rows, points·columns),
+    point-major) and the values of ``outputs`` of ``cycle_losses`` at ``m`` points, inputs ``args`` of
+    `EngineLossModel.arguments`; one reverse sweep per output row, the points on 2 threads."""
     f = model.function
-    return f.factory("sensitivity", f.name_in(), [f"jac:{o}:params" for o in outs] + outs)
+    jac = f.factory("point_jacobians", f.name_in(), [f"jac:{o}:{w}" for o in outputs for w in wrt] + list(outputs))
+    out = (jac.map(m, "thread", 2) if m > 1 else jac)(**args)
+    return {k: np.asarray(v) for k, v in out.items()}
 
 
 def sensitivity(model: EngineLossModel, points: pd.DataFrame, traces: dict | None = None, factors=None,
@@ -37,17 +42,15 @@ def sensitivity(model: EngineLossModel, points: pd.DataFrame, traces: dict | Non
         raise SpecError("sensitivity: the model has no free parameters; build it with "
                         "EngineLossModel(spec, free=KEYS) (model.parameters lists the freeable keys)")
     m = len(points)
-    args, _ = model.arguments(points, traces, factors)   # mapped blocks are (rows, points·params), point-major
-    jac = _jacobian_function(model, components)
-    out = (jac.map(m, "thread", 2) if m > 1 else jac)(**args)
+    args, _ = model.arguments(points, traces, factors)
+    out = point_jacobians(model, args, m, ["N_total", "power", "fmep"] if components else ["N_total"])
     k = len(model.free)
-    blocks = {"N_total": (np.asarray(out["jac_N_total_params"]).reshape(1, m, k),
-                          np.asarray(out["N_total"]).reshape(1, m))}
+    blocks = {"N_total": (out["jac_N_total_params"].reshape(1, m, k), out["N_total"].reshape(1, m))}
     if components:
-        blocks["power"] = (np.asarray(out["jac_power_params"]).reshape(len(COMPONENTS), m, k),
-                           np.asarray(out["power"]).reshape(len(COMPONENTS), m))
-        blocks["fmep"] = (np.asarray(out["jac_fmep_params"]).reshape(len(COMPONENTS), m, k) / 1e5,
-                          np.asarray(out["fmep"]).reshape(len(COMPONENTS), m) / 1e5)
+        blocks["power"] = (out["jac_power_params"].reshape(len(COMPONENTS), m, k),
+                           out["power"].reshape(len(COMPONENTS), m))
+        blocks["fmep"] = (out["jac_fmep_params"].reshape(len(COMPONENTS), m, k) / 1e5,
+                          out["fmep"].reshape(len(COMPONENTS), m) / 1e5)
     names = {"N_total": ["N_total"], "power": list(COMPONENTS), "fmep": [f"{c}_fmep" for c in COMPONENTS]}
     si = model.params_nominal
     per_key = np.array([p.si_per_key_unit for p in model.free])

@@ -5,8 +5,8 @@ free=...)`) must keep those checks true at every iterate. `spec_checks` returns 
 depends on the model's free parameters, as a ratio q(θ) ≤ 1 (value / allowed maximum), written in terms
 of the ``params`` input of ``cycle_losses``:
 
-- bearings, rod and main: relative clearance c/r ≤ 0.02 (beyond, not a fluid-film journal bearing) and
-  L/D ≤ 1.5 (Ocvirk's short-bearing theory [T18 Eq. 21]) — `components.bearings`;
+- bearings, rod and main: relative clearance c/r ≤ `MAX_CLEARANCE_RATIO` (beyond, not a fluid-film journal
+  bearing) and L/D ≤ `MAX_LENGTH_RATIO` (Ocvirk's short-bearing theory [T18 Eq. 21]) — `components.bearings`;
 - ring Stribeck curve: f_cr = B·S_cr^m < f₀, the mixed branch falls from the dry value to f_cr
   [T18 Eqs. 10–11] — `components.piston.StribeckConstants`.
 
@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
-from . import parameters
+from .components.bearings import MAX_CLEARANCE_RATIO, MAX_LENGTH_RATIO
 from .model import EngineLossModel
 
 
@@ -40,16 +40,17 @@ def spec_checks(model: EngineLossModel) -> list[SpecCheck]:
     """The checks of ``model.spec`` that depend on ``model.free`` (empty when nothing free touches them)."""
     if not model.free:
         return []
-    theta = ca.MX.sym("theta", len(model.free))
-    sym = parameters.symbolic_spec(model.spec, list(model.free), theta)
+    theta, sym = model.symbolic_spec
     bearings = sym.bearings.resolved(sym.geometry.bore, model.spec.geometry.cylinders)
     candidates = []
     for kind in ("rod", "main"):
         g = getattr(bearings, kind)
-        candidates += [(f"{kind}_bearing_clearance_ratio", g.clearance / (0.5 * g.diameter), 0.02,
-                        "fluid-film journal bearing: relative clearance c/r below 0.02 (components.bearings)"),
-                       (f"{kind}_bearing_length_ratio", g.length / g.diameter, 1.5,
-                        "short-bearing theory of Ocvirk [T18 Eq. 21]: L/D at most 1.5 (components.bearings)")]
+        candidates += [(f"{kind}_bearing_clearance_ratio", g.clearance / (0.5 * g.diameter), MAX_CLEARANCE_RATIO,
+                        f"fluid-film journal bearing: relative clearance c/r below {MAX_CLEARANCE_RATIO:g} "
+                        "(components.bearings)"),
+                       (f"{kind}_bearing_length_ratio", g.length / g.diameter, MAX_LENGTH_RATIO,
+                        f"short-bearing theory of Ocvirk [T18 Eq. 21]: L/D at most {MAX_LENGTH_RATIO:g} "
+                        "(components.bearings)")]
     stribeck = sym.piston.stribeck
     candidates.append(("stribeck_f_cr_below_f0", stribeck.f_cr / stribeck.f0, 1.0,
                        "[T18 Eqs. 10-11]: the mixed branch falls from f0 to f_cr = B·S_cr^m"))

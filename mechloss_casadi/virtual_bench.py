@@ -65,6 +65,10 @@ FILE_UNITS = {"speed": "rpm", "torque": "Nm", "fuel": "g_per_s", "T_oil": "degC"
               **{f"{prefix}N_{c}": "W" for c in COMPONENTS for prefix in ("", "sigma_")}}
 
 
+#: smallest stated 1-sigma of a component power [W] (a component near 0 W is still measured to 1 mW)
+COMPONENT_SIGMA_FLOOR = 1e-3
+
+
 @dataclass(frozen=True)
 class Noise:
     """1-sigma measurement errors of the virtual bench (defaults: [T18] Table 2 via `bench.CHANNELS`).
@@ -97,6 +101,11 @@ class Noise:
     def off(cls) -> Noise:
         """No measurement error at all (noise-free recovery)."""
         return cls(**{f.name: 0.0 for f in dataclasses.fields(cls)})
+
+    def component_sigma(self, power) -> np.ndarray:
+        """Stated 1-sigma [W] of measured component powers ``power`` [W]: `component_relative` of the value,
+        at least `COMPONENT_SIGMA_FLOOR`."""
+        return np.maximum(self.component_relative * np.abs(np.asarray(power, float)), COMPONENT_SIGMA_FLOOR)
 
     def uncertainty_table(self) -> dict[str, float]:
         """The ``[uncertainty]`` table (1-sigma, units in the keys) that describes this noise."""
@@ -251,7 +260,7 @@ def measure(truth: Truth, model: EngineLossModel, noise: Noise | None = None, se
                 continue
             true = truth.components[:, i]
             table[f"N_{c}"] = true * (1 + normal(noise.component_relative))
-            table[f"sigma_N_{c}"] = np.maximum(stated.component_relative * np.abs(true), 1e-3)
+            table[f"sigma_N_{c}"] = stated.component_sigma(true)
     p = np.asarray(truth.traces["p_cyl"], float)
     _, _n, z = p.shape
     measured = (p * (1 + normal(noise.pressure_gain_relative))[:, None, None]

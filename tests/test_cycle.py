@@ -117,3 +117,13 @@ def test_numpy_integer_sample_count_is_normalised():
     assert type(grid.n_samples) is int
     x = ca.MX.sym("x", 48)
     assert grid.delay(x, grid.period / 4).shape == (48, 1)
+
+
+def test_cycles_per_second_counts_two_revolutions_per_four_stroke_cycle():
+    from mechloss_casadi.cycle import cycles_per_second
+
+    omega = 3000.0 * math.pi / 30.0                # 3000 rpm = 50 rev/s
+    assert cycles_per_second(omega, 4) == pytest.approx(25.0, rel=1e-15)
+    assert cycles_per_second(omega, 2) == pytest.approx(50.0, rel=1e-15)
+    with pytest.raises(SpecError, match="strokes = 3"):
+        cycles_per_second(omega, 3)

@@ -186,6 +186,16 @@ def test_bench_of_an_air_cooled_jerk_pump_engine_needs_no_coolant_or_rail(single
         load_bench(tmp_path, spec.geometry, model.grid, absent=spec.absent_inputs())
 
 
+def test_operating_points_of_an_engine_without_coolant_refuse_a_coolant_temperature(single):
+    from mechloss_casadi.points import points_from_frame
+
+    spec, _ = single
+    frame = pd.DataFrame({"point_id": ["a"], "speed_rpm": [2000.0], "load_pct": [50.0], "T_coolant_degC": [85.0]})
+    with pytest.raises(DataError, match="operating points: channel 'T_coolant' given, but the engine has no coolant"):
+        points_from_frame(frame, spec)
+    assert points_from_frame(frame.drop(columns="T_coolant_degC"), spec)["T_coolant"].isna().all()
+
+
 def test_c_export_of_an_engine_without_coolant_and_rail_accepts_zero_there(single, tmp_path):
     from mechloss_casadi.codegen import STATUS, CompiledModel, build_shared, export_c
 

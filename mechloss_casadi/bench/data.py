@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from ..channels import CHANNELS, P_CYL, POINT_ID, Channel, split_column
+from ..channels import CHANNELS, P_CYL, POINT_ID, Channel, check_absent, split_column
 from ..cycle import CycleGrid
 from ..engine.kinematics import Geometry
 from ..errors import DataError, SpecError
@@ -44,14 +44,6 @@ BENCH_CHANNELS: tuple[str, ...] = (*REQUIRED, "p_oil", "coolant_flow", "blowby",
 def required_channels(absent: Mapping[str, str] | None = None) -> list[str]:
     """Names of the `REQUIRED` channels less those the engine does not have (``absent``: name → why)."""
     return [n for n in REQUIRED if n not in (absent or {})]
-
-
-def check_absent(columns, absent: Mapping[str, str] | None, where: str) -> None:
-    """Refuse a channel the engine does not have (a coolant temperature of an air-cooled engine, ...)."""
-    for name in columns:
-        stem = str(name)
-        if stem in (absent or {}):
-            raise DataError(f"{where}: channel {stem!r} given, but {absent[stem]}; drop the column")
 
 
 @dataclass(frozen=True)

@@ -12,13 +12,12 @@ this is the left-hand side of [T18 Eq. 65].
 
 from __future__ import annotations
 
-import math
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from .. import backend
-from ..cycle import CycleGrid
+from ..cycle import CycleGrid, cycles_per_second
 from ..engine.kinematics import Geometry
 from ..engine.pressure import imep as _imep
 
@@ -44,11 +43,12 @@ def imep_of_traces(geometry: Geometry, grid: CycleGrid, traces: np.ndarray) -> n
 
 
 def indicated_power(geometry: Geometry, grid: CycleGrid, traces: np.ndarray, omega: np.ndarray) -> np.ndarray:
-    """Net indicated power N_i,net = Σ_k imep_k V_s ω/(4π) of all cylinders [W] per point; engine-frame traces
-    (points, n, z) [Pa], ω (points,) [rad/s]."""
+    """Net indicated power N_i,net = Σ_k imep_k V_s n_c of all cylinders [W] per point (n_c cycles per second,
+    `cycle.cycles_per_second`); engine-frame traces (points, n, z) [Pa], ω (points,) [rad/s]."""
     omega = np.asarray(omega, dtype=float).reshape(-1)
     backend.check_input(omega, "speed [rad/s]")
-    return imep_of_traces(geometry, grid, traces).sum(axis=1) * geometry.swept_volume * omega / (4.0 * math.pi)
+    return (imep_of_traces(geometry, grid, traces).sum(axis=1) * geometry.swept_volume
+            * cycles_per_second(omega, geometry.strokes))
 
 
 def loss_power(bench: BenchData) -> np.ndarray:

@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ..channels import CHANNELS, P_CYL, POINT_ID, numeric_column, read_columns, read_ids, split_column
+from ..channels import CHANNELS, P_CYL, POINT_ID, check_absent, numeric_column, read_columns, read_ids, split_column
 from ..cycle import CycleGrid
 from ..engine.kinematics import Geometry
 from ..engine.measured import CYCLE_DEG, trace_from_frame
@@ -25,7 +25,6 @@ from .data import (
     CYLINDER,
     PRESSURE,
     BenchData,
-    check_absent,
     parse_uncertainty,
     required_channels,
 )

@@ -47,6 +47,10 @@ OCVIRK_K = 16.0 / math.pi**2 - 1.0
 W_MIN = 1e-12
 W_MAX = 1e12
 FRICTION_LAWS = ("eqs18_19", "eq20_literal")
+#: largest relative clearance c/r of a fluid-film journal bearing (beyond, not one)
+MAX_CLEARANCE_RATIO = 0.02
+#: largest L/D of Ocvirk's short-bearing theory [T18 Eq. 21] (≲ 1 in theory; 1.5 allowed)
+MAX_LENGTH_RATIO = 1.5
 
 Array = Any  # numpy array, float, or CasADi SX/MX
 
@@ -185,17 +189,17 @@ def _default_if_none(value, default):
 
 
 def _check_clearance(kind: str, c: float, d: float) -> None:
-    """Relative clearance c/r must lie in (0, 0.02): beyond, the journal is not a fluid-film bearing."""
-    if not 0.0 < c / (0.5 * d) < 0.02:
+    """Relative clearance c/r must lie in (0, `MAX_CLEARANCE_RATIO`): beyond, not a fluid-film bearing."""
+    if not 0.0 < c / (0.5 * d) < MAX_CLEARANCE_RATIO:
         raise SpecError(f"bearings.{kind}_clearance_um = {c * 1e6:g} with {kind}_diameter_mm = {d * 1e3:g}: "
-                        f"relative clearance c/r = {c / (0.5 * d):.3g} must lie in (0, 0.02)")
+                        f"relative clearance c/r = {c / (0.5 * d):.3g} must lie in (0, {MAX_CLEARANCE_RATIO:g})")
 
 
 def _check_aspect(kind: str, length: float, d: float) -> None:
-    """Ocvirk's short-bearing theory [T18 Eq. 21] needs L/D ≲ 1; allow up to 1.5."""
-    if not 0.0 < length / d <= 1.5:
+    """Ocvirk's short-bearing theory [T18 Eq. 21] needs L/D ≲ 1; allow up to `MAX_LENGTH_RATIO`."""
+    if not 0.0 < length / d <= MAX_LENGTH_RATIO:
         raise SpecError(f"bearings.{kind}_length_mm = {length * 1e3:g} with {kind}_diameter_mm = {d * 1e3:g}:"
-                        f" L/D = {length / d:.3g} must lie in (0, 1.5] (short-bearing theory)")
+                        f" L/D = {length / d:.3g} must lie in (0, {MAX_LENGTH_RATIO:g}] (short-bearing theory)")
 
 
 # ---------------------------------------------------------------------------------------------------

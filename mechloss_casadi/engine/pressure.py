@@ -33,6 +33,7 @@ import numpy as np
 import pandas as pd
 
 from .. import backend
+from ..cycle import cycles_per_second
 from ..errors import DataError, SpecError
 from ..schema import Section, param
 from ..units import to_si
@@ -375,7 +376,7 @@ def indicated_power(geom: Geometry, alpha, p, speed: float):
     _check_speed_load(speed)
     values = np.atleast_1d(imep(geom, alpha, p))
     cylinders = geom.cylinders if np.ndim(p) == 1 else 1
-    return float(np.sum(values) * cylinders * geom.swept_volume * speed / (4.0 * math.pi))
+    return float(np.sum(values) * cylinders * geom.swept_volume * cycles_per_second(speed, geom.strokes))
 
 
 def map_summary(geom: Geometry, combustion: CombustionModel, full_load: FullLoad, speeds_rpm, loads,

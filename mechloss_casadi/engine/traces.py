@@ -9,13 +9,12 @@ blow-by labyrinth of `engine.blowby`.
 from __future__ import annotations
 
 import hashlib
-import math
 from collections import OrderedDict
 
 import numpy as np
 import pandas as pd
 
-from ..cycle import CycleGrid
+from ..cycle import CycleGrid, cycles_per_second
 from ..errors import DataError
 from .blowby import R_GAS, inter_ring_pressures
 from .pressure import boost_for_load, synthetic_trace
@@ -30,7 +29,7 @@ def synthetic_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame) ->
     a point without fuel gets a motored trace (compression and expansion only, `pressure.synthetic_trace`)."""
     geom = spec.geometry
     tdc = geom.firing_angles
-    cycles_per_s = points["speed"].to_numpy() / (2.0 * math.pi) * 2.0 / geom.strokes
+    cycles_per_s = cycles_per_second(points["speed"].to_numpy(), geom.strokes)
     fuel_per_cycle = points["fuel"].to_numpy() / (geom.cylinders * cycles_per_s)
     boost = boost_for_load(spec.full_load, points["speed"].to_numpy(), np.clip(points["load"].to_numpy(), 0.0, 1.0))
     p = np.empty((len(points), grid.n_samples, geom.cylinders))
