@@ -799,25 +799,38 @@ class IpoptSolver:
     model; with the objective as one more constraint row, one evaluation gives f and g and one Jacobian sweep
     gives ∇f with ∂g/∂x (measured at one point, 180 samples: 1.3 ms instead of 2.6 ms, 5.2 ms instead of
     8.9 ms). t enters linearly, its row's multiplier is 1 at every step after the first, so the KKT system and
-    the Hessian of the Lagrangian are the original ones. Called like the ``nlpsol`` Function (x0, lbx, ubx, lbg,
-    ubg, p); answers x, f, g, lam_g, lam_x of the original NLP."""
+    the Hessian of the Lagrangian are the original ones. With the limited-memory Hessian the rows and their
+    Jacobian come from one sweep per iterate (`_OneSweep`): Ipopt asks for g at a trial point and then, once it
+    is accepted, for ∂g/∂x at the same point. Called like the ``nlpsol`` Function (x0, lbx, ubx, lbg, ubg, p);
+    answers x, f, g, lam_g, lam_x of the original NLP."""
 
     def __init__(self, nlp: dict, hessian: str = "limited-memory", ipopt: dict | None = None):
         if hessian not in ("exact", "limited-memory"):
             raise SpecError(f"hessian = {hessian!r}: must be 'exact' or 'limited-memory'")
         x, f, g = nlp["x"], nlp["f"], nlp["g"]
         p = nlp.get("p", ca.MX.sym("p", 0, 1))
-        t = ca.MX.sym("t")
-        self.objective = ca.Function("objective", [x, p], [f])
+        fg = ca.vertcat(f, g)
         opts = {"print_level": 0, "sb": "yes", "tol": 1e-8, "acceptable_tol": ACCEPTABLE_TOL, "acceptable_iter": 3,
                 "acceptable_compl_inf_tol": ACCEPTABLE_COMPLEMENTARITY, "acceptable_constr_viol_tol": 1e-8,
                 "max_iter": 200, "hessian_approximation": hessian, **(ipopt or {})}
-        self.nlpsol = ca.nlpsol("loss_nlp", "ipopt", {"x": ca.vertcat(x, t), "p": p, "f": t, "g": ca.vertcat(g, f - t)},
+        if hessian == "exact":              # second derivatives through the graph: Ipopt's Functions of (x, p)
+            self._sweep, self._value = None, ca.Function("nlp_rows", [x, p], [fg])
+        else:                               # first derivatives only: the one sweep, p bound per solve
+            self._sweep = _OneSweep(ca.Function("nlp_sweep", [x, p], [fg, ca.jacobian(fg, x)]))
+            x, p = ca.MX.sym("x", x.numel()), ca.MX.sym("p", 0, 1)
+            fg = self._sweep(x)
+        t = ca.MX.sym("t")
+        self.nlpsol = ca.nlpsol("loss_nlp", "ipopt", {"x": ca.vertcat(x, t), "p": p, "f": t,
+                                                      "g": ca.vertcat(fg[1:], fg[0] - t)},
                                 {"ipopt": opts, "print_time": False})
 
     def __call__(self, x0, lbx, ubx, lbg, ubg, p=()) -> dict:
         x0, p = np.asarray(x0, float).ravel(), np.asarray(p, float).ravel()
-        t0 = float(self.objective(x0, p))
+        if self._sweep is None:
+            t0 = float(self._value(x0, p)[0])
+        else:
+            self._sweep.bind(p)
+            t0, p = float(self._sweep.at(x0)[0][0]), np.zeros(0)
         sol = self.nlpsol(x0=np.r_[x0, t0], lbx=np.r_[lbx, -np.inf], ubx=np.r_[ubx, np.inf], lbg=np.r_[lbg, 0.0],
                           ubg=np.r_[ubg, 0.0], p=p)
         out = {k: np.asarray(sol[k]).ravel()[:-1] for k in ("x", "g", "lam_g", "lam_x")}
@@ -825,6 +838,73 @@ class IpoptSolver:
 
     def stats(self) -> dict:
         return self.nlpsol.stats()
+
+
+class _OneSweep(ca.Callback):
+    """x → [f; g] of an NLP from ``sweep`` (x, p) → ([f; g], ∂[f; g]/∂x), one call per point: the answer at the
+    last x is kept, so the Jacobian after the rows at an accepted trial point costs no second sweep (one point,
+    180 samples: 1.9 ms per iterate instead of 1.3 + 1.9 ms). ``p`` is fixed per solve (`bind`)."""
+
+    def __init__(self, sweep: ca.Function):
+        ca.Callback.__init__(self)
+        self.sweep, self._p, self._x, self._out, self._jacobian = sweep, np.zeros(sweep.nnz_in(1)), None, None, None
+        self.construct("nlp_one_sweep", {"enable_fd": False})
+
+    def bind(self, p: np.ndarray) -> None:
+        self._p, self._x = np.asarray(p, float).ravel(), None
+
+    def at(self, x) -> tuple[ca.DM, ca.DM]:
+        """([f; g], ∂[f; g]/∂x) at x, swept once per x."""
+        x = np.asarray(x, float).ravel()
+        if self._x is None or not np.array_equal(x, self._x):
+            self._out, self._x = self.sweep(x, self._p), x
+        return self._out
+
+    def get_n_in(self) -> int:
+        return 1
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_sparsity_in(self, i) -> ca.Sparsity:
+        return self.sweep.sparsity_in(0)
+
+    def get_sparsity_out(self, i) -> ca.Sparsity:
+        return self.sweep.sparsity_out(0)
+
+    def eval(self, args):
+        return [self.at(args[0])[0]]
+
+    def has_jacobian(self) -> bool:
+        return True
+
+    def get_jacobian(self, name, inames, onames, opts):
+        self._jacobian = _SweepJacobian(self, name, opts)      # CasADi holds no reference to a Python callback
+        return self._jacobian
+
+
+class _SweepJacobian(ca.Callback):
+    """(x, [f; g]) → ∂[f; g]/∂x of a `_OneSweep` (its kept answer at x)."""
+
+    def __init__(self, rows: _OneSweep, name: str, opts: dict):
+        ca.Callback.__init__(self)
+        self.rows = rows
+        self.construct(name, opts)
+
+    def get_n_in(self) -> int:
+        return 2
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_sparsity_in(self, i) -> ca.Sparsity:
+        return self.rows.sweep.sparsity_in(0) if i == 0 else self.rows.sweep.sparsity_out(0)
+
+    def get_sparsity_out(self, i) -> ca.Sparsity:
+        return self.rows.sweep.sparsity_out(1)
+
+    def eval(self, args):
+        return [self.rows.at(args[0])[1]]
 
 
 def run_ipopt(solver: IpoptSolver, x0, lbx, ubx, lbg, ubg, p=None):
