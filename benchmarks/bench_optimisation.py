@@ -27,6 +27,7 @@ if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 
 from benchmarks import Case  # noqa: E402
+from mechloss_casadi.compiled import fast_function  # noqa: E402
 from mechloss_casadi.engine.spec import load_engine  # noqa: E402
 from mechloss_casadi.errors import SolverError  # noqa: E402
 from mechloss_casadi.model import EngineLossModel, ModelOptions  # noqa: E402
@@ -48,17 +49,20 @@ def cases() -> list[Case]:
     full = LossOptimiser(model, point)
     rows = LossOptimiser(model, point, sharpness=None)
 
-    def slsqp(memoised: bool = False):
+    compiled_value = fast_function(full.function, True)     # the NLP's value as generated C (built once, cached)
+
+    def slsqp(memoised: bool = False, function=full.function):
         """What a competent scipy user writes: SLSQP with finite-difference gradients on the same scaled
         objective and the same aggregated constraints (g − lbg ≥ 0, ubg − g ≥ 0), same bounds and start; one
-        model call per objective and per constraint evaluation, or (``memoised``) one per x, shared by both."""
+        model call per objective and per constraint evaluation, or (``memoised``) one per x, shared by both;
+        ``function``: the NLP's value (x, factors) → (objective, g), CasADi's VM or compiled."""
         from scipy.optimize import minimize
 
         k = spec.calibration.vector()
         lower, upper = np.isfinite(full.lbg), np.isfinite(full.ubg)
 
         def model_call(x: tuple):
-            out = full.function(np.array(x), k)
+            out = function(np.array(x), k)
             return float(out[0]) / full.f_scale, np.asarray(out[1]).ravel()
 
         fg = functools.lru_cache(maxsize=4)(model_call) if memoised else model_call
@@ -84,6 +88,9 @@ def cases() -> list[Case]:
                  notes=["optimum on a Stribeck kink: both stop at Ipopt's acceptable level (ACCEPTABLE_TOL)"]),
             Case("nlp_3var_1pt_180", "minimise N_fr + N_a over T_oil, p_rail, coolant flow at n2500_l25 (180 "
                  "samples)", slsqp, {"scipy SLSQP + finite differences, model call memoised per x": lambda: slsqp(True),
+                     "scipy SLSQP + finite differences, compiled NLP value": lambda: slsqp(False, compiled_value),
+                     "scipy SLSQP + finite differences, compiled NLP value memoised per x": lambda: slsqp(
+                         True, compiled_value),
                      "Ipopt limited-memory Hessian (default), aggregated rows": lambda: np.array(
                      [full.solve().objective]),
                      "Ipopt exact Hessian, aggregated rows": lambda: np.array(
