@@ -379,26 +379,25 @@ class EngineLossModel:
         return engine_traces.complete_traces(self.spec, self.grid, points, traces)
 
     def _table(self, points: pd.DataFrame, out: dict) -> pd.DataFrame:
-        table = points.reset_index(drop=True).copy()
-        given = set(table.columns)
-        motoring = table["fuel"].to_numpy(float) == 0.0
+        """The points with one column per output (built at once: one frame, not a column insert each)."""
+        m, n = len(points), self.grid.n_samples
         arrays = {k: np.asarray(v) for k, v in out.items()}
+        columns: dict[str, np.ndarray] = {}
         for i, c in enumerate(COMPONENTS):
-            table[f"{c}_raw"] = arrays["raw"][i]
-            table[c] = arrays["power"][i]
-            table[f"{c}_fmep"] = arrays["fmep"][i]
-            table[f"{c}_fuel_share"] = pd.array(np.where(motoring, np.nan, arrays["fuel_share"][i].ravel()),
-                                                dtype="Float64")   # undefined (empty) without fuel
+            columns |= {f"{c}_raw": arrays["raw"][i], c: arrays["power"][i], f"{c}_fmep": arrays["fmep"][i],
+                        f"{c}_fuel_share": arrays["fuel_share"][i]}
         for name in ("N_fr", "N_a", "N_total", "oil_dp", "coolant_flow_used", "residual_norm"):
-            table[name] = arrays[name].ravel()
-        n = self.grid.n_samples
+            columns[name] = arrays[name]
         for name in ("rod_film", "main_film", "cam_lambda"):
-            table[f"{name}_min"] = arrays[name].reshape(n, len(points), -1).min(axis=(0, 2))
-        for name in table.columns:
-            if name not in given:
-                values = table[name].to_numpy(float, na_value=0.0) if name.endswith("_fuel_share") else table[name]
-                backend.finite(np.asarray(values), f"model output {name!r}")
-        return table
+            columns[f"{name}_min"] = arrays[name].reshape(n, m, -1).min(axis=(0, 2))
+        for name, values in columns.items():
+            columns[name] = backend.finite(values.reshape(m), f"model output {name!r}")
+        motoring = points["fuel"].to_numpy(float) == 0.0
+        for c in COMPONENTS:       # undefined (empty) without fuel
+            columns[f"{c}_fuel_share"] = pd.array(np.where(motoring, np.nan, columns[f"{c}_fuel_share"]),
+                                                  dtype="Float64")
+        given = points.reset_index(drop=True).drop(columns=[c for c in columns if c in points])  # outputs win
+        return pd.concat([given, pd.DataFrame(columns)], axis=1)
 
 
 @functools.cache
