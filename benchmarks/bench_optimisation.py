@@ -47,6 +47,7 @@ def cases() -> list[Case]:
         return lambda: np.array([opt.solve(hessian=hessian).objective])
 
     full = LossOptimiser(model, point)
+    full_compiled = LossOptimiser(model, point, compiled=True)     # the first solve builds the sweep (≈ 25 s)
     rows = LossOptimiser(model, point, sharpness=None)
 
     compiled_value = fast_function(full.function, True)     # the NLP's value as generated C (built once, cached)
@@ -93,6 +94,8 @@ def cases() -> list[Case]:
                          True, compiled_value),
                      "Ipopt limited-memory Hessian (default), aggregated rows": lambda: np.array(
                      [full.solve().objective]),
+                     "Ipopt limited-memory Hessian, aggregated rows, compiled sweep": lambda: np.array(
+                     [full_compiled.solve().objective]),
                      "Ipopt exact Hessian, aggregated rows": lambda: np.array(
                      [full.solve(hessian="exact").objective]),
                      "Ipopt exact Hessian, one row per sample (3060)": lambda: np.array(

@@ -46,6 +46,7 @@ import numpy as np
 import pandas as pd
 
 from . import backend
+from . import compiled as compiled_mod
 from .channels import file_range
 from .components.auxiliaries import AUXILIARIES
 from .engine.factors import FACTOR_NAMES
@@ -330,12 +331,19 @@ class LossOptimiser:
     default the schema's plausible range). With design parameters the film/λ limits hold at every point and
     the spec's checks that depend on them (`spec_checks`: bearing c/r and L/D, Stribeck f_cr < f₀) are
     constraints. Settings dicts carry the design values (SI) under their keys.
+
+    ``compiled``: whether the point-by-point solves (`_solve_points`) with the limited-memory Hessian run their
+    one sweep (rows and Jacobian, `IpoptSolver`) as generated C (`compiled.fast_function`: False, True or
+    "auto"), built once per engine, grid, decision variables and limits and cached on disk. Off by default: the
+    first build takes ≈ 25 s of gcc at 180 samples and pays for itself only over hundreds of point solves.
     """
 
     def __init__(self, model: EngineLossModel, points: pd.DataFrame, *, limits: OptimisationLimits | None = None,
                  free: Sequence[str] = VARIABLES, shared: Sequence[str] = (), weights=None, traces=None,
                  sharpness: float | None = AGGREGATION_SHARPNESS, design: Sequence[str] = (),
-                 design_bounds: Mapping[str, tuple[float, float]] | None = None):
+                 design_bounds: Mapping[str, tuple[float, float]] | None = None, compiled: str | bool = False):
+        compiled_mod.wanted(compiled)        # a bad value is refused here, not at the first solve
+        self.compiled = compiled
         self.model, self.limits = model, limits or OptimisationLimits.from_table({})
         self.sharpness = sharpness
         self.points = points.reset_index(drop=True)
@@ -376,6 +384,7 @@ class LossOptimiser:
         self.true_minima = ca.Function("true_minima", [self._x, self._k], [true_min], ["x", "factors"],
                                        ["ratio"])
         self._solvers: dict[tuple, IpoptSolver] = {}
+        self._kept: dict[str, tuple] = {}          # `_last`
 
     # ------------------------------------------------------------------------------ graph
     def settings_of(self, x) -> dict:
@@ -545,18 +554,26 @@ class LossOptimiser:
     def separable(self) -> bool:
         """Whether the NLP falls apart into one NLP per point: several points, no shared variable and no design
         parameter, so each point's variables enter only its own objective term and constraint rows."""
-        return len(self.points) > 1 and not self.shared and not self.design
+        return len(self.points) > 1 and self._pointwise
+
+    @property
+    def _pointwise(self) -> bool:
+        """Whether `solve` goes point by point (`_solve_points`): no shared variable and no design parameter. A
+        single point too: its NLP then takes the point's data as parameters, so one solver (and one compiled
+        sweep) serves every point of the engine and grid."""
+        return not self.shared and not self.design
 
     def solve(self, factors=None, hessian: str = "limited-memory", x0=None, ipopt: dict | None = None,
               joint: bool = False, progress: Callable[[str], None] | None = None) -> OptimisationResult:
-        """Minimise the weighted N_fr + N_a at ``factors`` (default: the spec's calibration). A `separable`
-        problem is solved point by point (`_solve_points`; the same optimum as the joint NLP, ``joint=True``);
-        ``progress`` then gets one line per point solved."""
+        """Minimise the weighted N_fr + N_a at ``factors`` (default: the spec's calibration). Without shared
+        variables and design parameters (`separable` maps and single points) the problem is solved point by point
+        (`_solve_points`; the same optimum as the joint NLP, ``joint=True``); ``progress`` then gets one line per
+        point solved."""
         factors = np.asarray(self.model.spec.calibration.vector() if factors is None else factors, float)
         x = np.array(self.scaled(self.baseline_settings) if x0 is None else x0, float).ravel()
         lbx, ubx = self.variable_bounds()
         lbg, moved = self.lbg.copy(), np.ones(len(self.points), bool)
-        by_point = self.separable and not joint
+        by_point = self._pointwise and not joint
         sol, point_stats, total = {"x": x}, [None] * len(self.points), 0.0
         for _ in range(1 + (REFINEMENTS if self.sharpness else 0)):
             if by_point:
@@ -593,7 +610,7 @@ class LossOptimiser:
         multipliers are the joint ones times F/s_i (F = `f_scale`). → (summary stats, wall time [s])."""
         key = ("point", hessian, repr(sorted((ipopt or {}).items())))
         if key not in self._solvers:
-            self._solvers[key] = IpoptSolver(self._point_nlp(), hessian, ipopt)
+            self._solvers[key] = IpoptSolver(self._point_nlp(), hessian, ipopt, self.compiled)
         solver, data = self._solvers[key], self._point_data
         for name, size in (("g", self.lbg.size), ("lam_g", self.lbg.size), ("lam_x", self.n_x)):
             sol.setdefault(name, np.zeros(size))
@@ -661,10 +678,27 @@ class LossOptimiser:
         return {"x": x, "p": ca.vertcat(self._k, *data, heat, rail, weight), "f": weight * ca.sum1(out["power"]),
                 "g": ca.vertcat(*(r[1] for r in rows))}
 
+    def _true_minima_at(self, x, factors) -> np.ndarray:
+        """`true_minima` at (x, factors) as numbers (the last `_refine` and `_result` ask at the same point)."""
+        return self._last("true_minima", (x, factors), lambda: np.asarray(self.true_minima(x, factors)).ravel())
+
+    def _baseline_losses(self, factors) -> np.ndarray:
+        """`point_losses` at the baseline settings (the same for every solve at these factors)."""
+        return self._last("baseline", (factors,), lambda: self.point_losses(self.baseline_settings, factors)).copy()
+
+    def _last(self, name: str, arrays: tuple, compute: Callable[[], np.ndarray]) -> np.ndarray:
+        """``compute()``, kept under ``name`` with the numeric ``arrays`` it depends on: asked again with the
+        same arrays, the kept answer."""
+        key = tuple(np.asarray(a, float).tobytes() for a in arrays)
+        kept = self._kept.get(name)
+        if kept is None or kept[0] != key:
+            self._kept[name] = kept = (key, compute())
+        return kept[1]
+
     def _refine(self, lbg: np.ndarray, x, g, lam_g, factors) -> bool:
         """Lower each active aggregated film/λ bound by its gap (true minimum − soft minimum) so that the
         true minimum sits on the limit; True if any bound moved by more than `REFINE_TOL`."""
-        true = np.asarray(self.true_minima(x, factors)).ravel()
+        true = self._true_minima_at(x, factors)
         moved = False
         for j, grp in enumerate(self.groups):
             if grp.upper or grp.rows.stop - grp.rows.start != 1 or lbg[grp.rows.start] == -np.inf:
@@ -713,19 +747,18 @@ class LossOptimiser:
         settings.update({p.key: np.full(len(self.points), design[i]) for p, i in zip(self.design, self._design_index,
                                                                                       strict=True)})
         n_opt = self.point_losses(settings, factors)
-        n_base = self.point_losses(self.baseline_settings, factors)
+        n_base = self._baseline_losses(factors)
         ids = self.points["point_id"].tolist()
-        table = pd.DataFrame({"point_id": ids, "weight": self.weights})
+        columns = {"point_id": ids, "weight": self.weights}
         for v in VARIABLES:
             unit = ENGINEERING_UNITS[v] if v != "T_oil" else "degC"
-            table[v] = settings[v]
-            table[f"{v}_base"] = self.baseline_settings[v]
-            table[f"{v}_{unit}"] = from_si(settings[v], unit)
-        for p in self.design:
-            table[p.key] = settings[p.key]
+            columns.update({v: settings[v], f"{v}_base": self.baseline_settings[v],
+                            f"{v}_{unit}": from_si(settings[v], unit)})
+        columns.update({p.key: settings[p.key] for p in self.design})
+        table = pd.DataFrame(columns)
         losses = pd.DataFrame({"point_id": ids, "N_opt": n_opt, "N_base": n_base, "saving": n_base - n_opt,
                                "saving_pct": 100.0 * (n_base - n_opt) / n_base})
-        true = np.asarray(self.true_minima(x, factors)).ravel()
+        true = self._true_minima_at(x, factors)
         rows = []
         for j, grp in enumerate(self.groups):
             lam = lam_g[grp.rows]
@@ -801,10 +834,12 @@ class IpoptSolver:
     8.9 ms). t enters linearly, its row's multiplier is 1 at every step after the first, so the KKT system and
     the Hessian of the Lagrangian are the original ones. With the limited-memory Hessian the rows and their
     Jacobian come from one sweep per iterate (`_OneSweep`): Ipopt asks for g at a trial point and then, once it
-    is accepted, for ∂g/∂x at the same point. Called like the ``nlpsol`` Function (x0, lbx, ubx, lbg, ubg, p);
-    answers x, f, g, lam_g, lam_x of the original NLP."""
+    is accepted, for ∂g/∂x at the same point; ``compiled`` (`compiled.fast_function`'s mode) runs that sweep as
+    cached generated C. Called like the ``nlpsol`` Function (x0, lbx, ubx, lbg, ubg, p); answers x, f, g, lam_g,
+    lam_x of the original NLP."""
 
-    def __init__(self, nlp: dict, hessian: str = "limited-memory", ipopt: dict | None = None):
+    def __init__(self, nlp: dict, hessian: str = "limited-memory", ipopt: dict | None = None,
+                 compiled: str | bool = False):
         if hessian not in ("exact", "limited-memory"):
             raise SpecError(f"hessian = {hessian!r}: must be 'exact' or 'limited-memory'")
         x, f, g = nlp["x"], nlp["f"], nlp["g"]
@@ -816,7 +851,8 @@ class IpoptSolver:
         if hessian == "exact":              # second derivatives through the graph: Ipopt's Functions of (x, p)
             self._sweep, self._value = None, ca.Function("nlp_rows", [x, p], [fg])
         else:                               # first derivatives only: the one sweep, p bound per solve
-            self._sweep = _OneSweep(ca.Function("nlp_sweep", [x, p], [fg, ca.jacobian(fg, x)]))
+            sweep = ca.Function("nlp_sweep", [x, p], [fg, ca.jacobian(fg, x)])
+            self._sweep = _OneSweep(compiled_mod.fast_function(sweep, compiled, compiled_mod.FLAGS))
             x, p = ca.MX.sym("x", x.numel()), ca.MX.sym("p", 0, 1)
             fg = self._sweep(x)
         t = ca.MX.sym("t")
@@ -847,11 +883,11 @@ class _OneSweep(ca.Callback):
 
     def __init__(self, sweep: ca.Function):
         ca.Callback.__init__(self)
-        self.sweep, self._p, self._x, self._out, self._jacobian = sweep, np.zeros(sweep.nnz_in(1)), None, None, None
+        self.sweep, self._p, self._x, self._out, self._jacobian = sweep, ca.DM.zeros(sweep.nnz_in(1)), None, None, None
         self.construct("nlp_one_sweep", {"enable_fd": False})
 
     def bind(self, p: np.ndarray) -> None:
-        self._p, self._x = np.asarray(p, float).ravel(), None
+        self._p, self._x = ca.DM(np.asarray(p, float).ravel()), None       # converted once per solve
 
     def at(self, x) -> tuple[ca.DM, ca.DM]:
         """([f; g], ∂[f; g]/∂x) at x, swept once per x."""

@@ -11,6 +11,7 @@ import pytest
 from mechloss_casadi import EngineLossModel, ModelOptions, load_engine, reference_map
 from mechloss_casadi import compiled as cm
 from mechloss_casadi.errors import CompilerError, SpecError
+from mechloss_casadi.optimisation import LossOptimiser
 
 N = 180
 
@@ -181,3 +182,22 @@ def test_vectorised_and_scalar_builds_give_the_vm_numbers(cache, monkeypatch, ve
     np.testing.assert_allclose(c, vm, rtol=1e-14, atol=1e-300)   # libmvec: ≤ 4 ulp
     library = cache / f"{cm.cache_key(f, cm.compiler(), cm.FLAGS)}.so"
     assert (b"_ZGV" in library.read_bytes()) is vector         # the loops call libmvec's vector variants
+
+
+def test_compiled_nlp_sweep_gives_the_vm_optimum(cache, monkeypatch):
+    """``LossOptimiser(compiled=True)``: the point solves' one sweep (rows and Jacobian) is a library of the cache,
+    and the optimum, its multipliers and shadow prices are those of CasADi's VM."""
+    monkeypatch.setattr(cm, "FLAGS", ("-O0", *cm.FLAGS[1:]))    # the wiring, not gcc's optimiser: a 1 s build
+    model = EngineLossModel(load_engine("tormos2018"), ModelOptions(n_samples=N), compiled=False)
+    point = reference_map(model.spec).query("point_id == 'n2500_l25'").reset_index(drop=True)
+    before = set(cache.glob("*.so"))
+    compiled = LossOptimiser(model, point, compiled=True).solve()
+    assert len(set(cache.glob("*.so")) - before) == 1
+    vm = LossOptimiser(model, point).solve()
+    assert compiled.objective == pytest.approx(vm.objective, rel=1e-12)
+    assert np.allclose(compiled.x, vm.x, rtol=0, atol=1e-10)
+    for table in ("constraints", "bounds"):
+        a, b = getattr(compiled, table)["shadow_price"], getattr(vm, table)["shadow_price"]
+        assert np.allclose(a, b, rtol=1e-8, atol=1e-12 * np.abs(b).max())
+    with pytest.raises(SpecError, match="compiled"):
+        LossOptimiser(model, point, compiled="yes")
