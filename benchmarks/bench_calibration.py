@@ -15,8 +15,9 @@ keep the baseline's many model evaluations affordable.
 
 End to end (`end_to_end_case`, the figure of issue 15): `calibrate(bench, model)` against the same job in numpy
 and scipy (`numpy_calibration`: `plain_numpy.raw_powers`, forward-difference input sigma, bounded
-`least_squares`, the reported statistics). Physical parameters free (`physical_case`): `ParameterProblem.fit`
-(exact Jacobian by AD) against `least_squares` with a finite-difference Jacobian of the compiled model.
+`least_squares`, the reported statistics). Physical parameters free (`physical_case`, 4 keys;
+`wide_cases`, 8 and 12): `ParameterProblem.fit` (trf on the exact Jacobian of one flat sweep per iterate) against
+`least_squares` with a finite-difference Jacobian of the compiled model.
 
 Setup (not timed, in each case's first call): loading the data and the blow-by labyrinth of the model for the
 inter-ring pressures take up to 2 minutes once.
@@ -155,74 +156,110 @@ def blackbox_case() -> Case:
 PHYSICAL_TRUTH = {"calibration.k_bear": 1.3, "piston.top.tangential_force_N": 18.0,
                   "bearings.rod_clearance_ratio_1": 0.0015, "coolant_pump.efficiency_1": 0.55}
 PHYSICAL_CHANNELS = ("N_total", "piston", "bearings", "coolant_pump")
+#: more free keys, each active on the bench channels and the set identifiable from the total loss and every
+#: component channel (cond of the scaled Fisher matrix at the engine's values: 1.3e3 for 8 keys, 2.9e3 for 12;
+#: largest |cos| between two keys' effects 0.96): the valve-train spring preload, the oil- and fuel-pump
+#: efficiencies and the piston skirt coefficient, then the valve mass, the top-ring height, the oil-circuit
+#: exponent k2 and the oil-ring tangential force
+WIDE_TRUTH = {**PHYSICAL_TRUTH, "valvetrain.spring_preload_N": 200.0, "oil_pump.efficiency_1": 0.75,
+              "fuel_pump.efficiency_1": 0.65, "piston.skirt_coefficient": 2.8, "valvetrain.valve_mass_g": 50.0,
+              "piston.top.height_mm": 1.7, "oil_pump.k2_1": 2.2, "piston.oil.tangential_force_N": 27.0}
+WIDE_CHANNELS = ("N_total", "piston", "bearings", "valvetrain", "coolant_pump", "oil_pump", "fuel_pump")
 
 
-def physical_data():
-    """The spec, points, traces and channels {name: (values, sigma)} [W] of the physical-parameter case."""
+def physical_data(truth=None, channels=PHYSICAL_CHANNELS):
+    """The spec, points, traces and channels {name: (values, sigma)} [W] of a virtual engine with the edits
+    ``truth`` (default `PHYSICAL_TRUTH`): 1 % noise (seed 1), 1 % 1-sigma."""
     spec = load_engine("tormos2018")
     points = reference_map(spec)
-    truth = EngineLossModel(edited_spec(spec, PHYSICAL_TRUTH), ModelOptions(n_samples=180))
-    p = truth.traces(points)["p_cyl"]
+    model = EngineLossModel(edited_spec(spec, truth or PHYSICAL_TRUTH), ModelOptions(n_samples=180))
+    p = model.traces(points)["p_cyl"]
     traces = {"p_cyl": p, "p_v2": 1e5 + 0.3 * (p - 1e5), "p_v3": 1e5 + 0.05 * (p - 1e5)}
-    table = truth.evaluate(points, traces)
-    noise = np.random.default_rng(1).standard_normal((len(PHYSICAL_CHANNELS), len(points)))
-    channels = {c: (table[c].to_numpy() * (1.0 + 0.01 * e), 0.01 * table[c].to_numpy())
-                for c, e in zip(PHYSICAL_CHANNELS, noise, strict=True)}
-    return spec, points, traces, channels
+    table = model.evaluate(points, traces)
+    noise = np.random.default_rng(1).standard_normal((len(channels), len(points)))
+    measured = {c: (table[c].to_numpy() * (1.0 + 0.01 * e), 0.01 * table[c].to_numpy())
+                for c, e in zip(channels, noise, strict=True)}
+    return spec, points, traces, measured
 
 
-def physical_case() -> Case:
+def fd_fit(spec, problem: ParameterProblem, points, traces, measured):
+    """The baseline: `least_squares` (trf, 2-point FD Jacobian) on the same scaled variables, bounds and
+    tolerances, the residual from the compiled `cycle_losses` with the free parameters as its ``params``
+    input; returns the fit (SI values) and a counter of model evaluations."""
+    fs = problem.free_set
+    model = EngineLossModel(spec, ModelOptions(n_samples=180), free=fs.physical_keys)
+    m, n_factors = len(points), len(fs.factor_keys)
+    args, _ = model.arguments(points, traces)
+    mapped, base = model.mapped(m), np.asarray(spec.calibration.vector(), float)
+    rows = [COMPONENTS.index(c) for c in problem.channels if c != "N_total"]
+    y, sigma = (np.concatenate([measured[c][i] for c in problem.channels]) for i in (0, 1))
+    calls = {"n": 0}
+
+    def residual(x):
+        calls["n"] += 1
+        theta = x * fs.scale()
+        factors = base.copy()
+        factors[list(fs.factor_index)] = theta[:n_factors]
+        out = mapped(**{**args, "factors": np.repeat(factors[:, None], m, axis=1),
+                        "params": np.repeat(theta[n_factors:, None], m, axis=1)})
+        modelled = np.concatenate([np.asarray(out["N_total"]).ravel(), np.asarray(out["power"])[rows].ravel()])
+        return (modelled - y) / sigma
+
+    def fit():
+        sol = least_squares(residual, fs.theta0 / fs.scale(), jac="2-point", method="trf",
+                            bounds=(fs.lower / fs.scale(), fs.upper / fs.scale()), xtol=1e-12, ftol=1e-12,
+                            gtol=1e-12)
+        return sol.x * fs.scale()
+
+    return fit, calls
+
+
+def physical_case(name: str = "calibration_physical_28pts_180", truth=None, channels=PHYSICAL_CHANNELS,
+                  with_ipopt: bool = True) -> Case:
+    truth = truth or PHYSICAL_TRUTH
+    keys = tuple(truth)
+
     def setup():
-        spec, points, traces, channels = physical_data()
-        keys = tuple(PHYSICAL_TRUTH)
+        spec, points, traces, measured = physical_data(truth, channels)
         start = time.perf_counter()
-        problem = ParameterProblem(spec, keys, points, traces, PHYSICAL_CHANNELS)
-        fit = problem.fit(channels)                       # builds and caches the Ipopt solver
+        problem = ParameterProblem(spec, keys, points, traces, channels)
         built = time.perf_counter() - start
-        fs = problem.free_set
-        model = EngineLossModel(spec, ModelOptions(n_samples=180), free=fs.physical_keys)
-        m, n_factors = len(points), len(fs.factor_keys)
-        args, _ = model.arguments(points, traces)
-        mapped, base = model.mapped(m), np.asarray(spec.calibration.vector(), float)
-        rows = [COMPONENTS.index(c) for c in PHYSICAL_CHANNELS[1:]]
-        y, sigma = (np.concatenate([v[i] for v in channels.values()]) for i in (0, 1))
-        calls = {"n": 0}
-
-        def residual(x):
-            calls["n"] += 1
-            theta = x * fs.scale()
-            factors = base.copy()
-            factors[list(fs.factor_index)] = theta[:n_factors]
-            out = mapped(**{**args, "factors": np.repeat(factors[:, None], m, axis=1),
-                            "params": np.repeat(theta[n_factors:, None], m, axis=1)})
-            modelled = np.concatenate([np.asarray(out["N_total"]).ravel(), np.asarray(out["power"])[rows].ravel()])
-            return (modelled - y) / sigma
-
-        def scipy_fd():
-            sol = least_squares(residual, fs.theta0 / fs.scale(), jac="2-point", method="trf",
-                                bounds=(fs.lower / fs.scale(), fs.upper / fs.scale()), xtol=1e-12, ftol=1e-12,
-                                gtol=1e-12)
-            return sol.x * fs.scale()
-
-        scipy_fd()
-        notes.extend([f"NLP build (symbolic Jacobian of the mapped model, Ipopt) {built:.2f} s, once per design "
-                      f"(outside the timing of the first candidate); Ipopt {fit.fit.iterations} iterations",
+        fit = problem.fit(measured)
+        baseline, calls = fd_fit(spec, problem, points, traces, measured)
+        baseline()
+        notes.extend([f"ParameterProblem build (model, flat value + Jacobian Function, its map) {built:.2f} s, "
+                      f"once per design (outside the timing of the first candidate); trf {fit.fit.iterations} "
+                      f"sweeps (residual and exact Jacobian each)",
                       f"scipy evaluated the 28-point model {calls['n']} times per fit (FD Jacobian: "
                       f"{len(keys) + 1} per iteration)"])
-        return {"baseline": scipy_fd, "cached": lambda: problem.fit(channels).fit.values,
-                "fresh": lambda: ParameterProblem(spec, keys, points, traces, PHYSICAL_CHANNELS).fit(
-                    channels).fit.values}
+        run = {"baseline": baseline, "cached": lambda: problem.fit(measured).fit.values,
+               "fresh": lambda: ParameterProblem(spec, keys, points, traces, channels).fit(measured).fit.values}
+        if with_ipopt:
+            ipopt = ParameterProblem(spec, keys, points, traces, channels,
+                                     options=cal.CalibrationOptions(solver="ipopt"))
+            done = ipopt.fit(measured)                    # builds and caches the Ipopt solver
+            notes.append(f"Ipopt (solver='ipopt', NLP built once): {done.fit.iterations} iterations")
+            run["ipopt"] = lambda: ipopt.fit(measured).fit.values
+        return run
 
     notes: list[str] = []
-    run = lazy(setup, ["baseline", "cached", "fresh"])
+    run = lazy(setup, ["baseline", "cached", "fresh", *(["ipopt"] if with_ipopt else [])])
+    candidates = {"ParameterProblem.fit, trf + exact Jacobian (problem built once)": run["cached"],
+                  "ParameterProblem + fit, trf + exact Jacobian (problem built in the call)": run["fresh"]}
+    if with_ipopt:
+        candidates["ParameterProblem.fit, Ipopt Gauss-Newton (solver='ipopt', NLP built once)"] = run["ipopt"]
     return Case(
-        name="calibration_physical_28pts_180",
-        description=f"fit of {', '.join(PHYSICAL_TRUTH)} to {', '.join(PHYSICAL_CHANNELS)} of a virtual engine "
+        name=name,
+        description=f"fit of {len(keys)} keys ({', '.join(keys)}) to {', '.join(channels)} of a virtual engine "
                     "(180 samples): nonlinear in the physical parameters, every iteration evaluates the model",
         baseline_name="scipy least_squares, FD Jacobian of the compiled model", baseline=run["baseline"],
-        candidates={"ParameterProblem.fit, exact Jacobian (NLP built once)": run["cached"],
-                    "ParameterProblem + fit, exact Jacobian (NLP built in the call)": run["fresh"]},
-        rtol=RTOL, notes=notes)
+        candidates=candidates, rtol=RTOL, notes=notes)
+
+
+def wide_cases() -> list[Case]:
+    """The physical-parameter fit with 8 and 12 free keys on every channel (`WIDE_TRUTH`, `WIDE_CHANNELS`)."""
+    return [physical_case(f"calibration_physical_{n}keys_28pts_180", dict(list(WIDE_TRUTH.items())[:n]),
+                          WIDE_CHANNELS, with_ipopt=False) for n in (8, 12)]
 
 
 #: forward-difference step of the numpy baseline's input derivatives, relative to each input (its error
@@ -316,4 +353,4 @@ def end_to_end_case() -> Case:
 
 
 def cases() -> list[Case]:
-    return [fit_case(), blackbox_case(), end_to_end_case(), physical_case()]
+    return [fit_case(), blackbox_case(), end_to_end_case(), physical_case(), *wide_cases()]

@@ -62,6 +62,10 @@ from .units import from_si, to_si
 from .zero_copy import ZeroCopy
 
 HESSIANS: tuple[str, ...] = ("gauss-newton", "exact", "limited-memory")
+#: "auto": scipy's trust-region reflective least squares (`_solve_trf`) for the fits that give one residual and
+#: Jacobian sweep per iterate (`_Problem.numeric`: physical parameters free) and need nothing of Ipopt (no
+#: constraint, the Gauss-Newton Hessian, no Ipopt options); Ipopt for every other fit. "ipopt": Ipopt always.
+SOLVERS: tuple[str, ...] = ("auto", "ipopt")
 WEIGHTINGS: tuple[str, ...] = ("uncertainty", "relative")
 #: the constants of [T18 Eq. 65] that the map calibration fits (k_cool, k_oil, k_f stay fixed)
 FREE: tuple[str, ...] = ("k1_pis", "k2_pis", "k_bear", "k_valv")
@@ -89,9 +93,9 @@ class BoundWarning(CalibrationWarning):
 
 @dataclass(frozen=True)
 class CalibrationOptions:
-    """Options of every fit: Hessian, weighting, bounds [SI], separability limits and Ipopt options.
+    """Options of every fit: Hessian, weighting, bounds [SI], separability limits, solver and Ipopt options.
 
-    bounds: ``{name: (lower, upper)}`` in SI (k2_pis per rad/s), overriding `DEFAULT_BOUNDS`;
+    solver: one of `SOLVERS`; bounds: ``{name: (lower, upper)}`` in SI (k2_pis per rad/s), overriding `DEFAULT_BOUNDS`;
     condition_limit / correlation_limit: `IdentifiabilityWarning` when cond(JᵀJ) of the scaled variables
     or an off-diagonal |correlation| exceeds them; ipopt: extra Ipopt options (``{"max_iter": 50}``).
     """
@@ -103,10 +107,13 @@ class CalibrationOptions:
     condition_limit: float = 1e8
     correlation_limit: float = 0.995
     ipopt: Mapping[str, object] = field(default_factory=dict)
+    solver: str = "auto"
 
     def __post_init__(self):
         if self.hessian not in HESSIANS:
             raise SpecError(f"hessian = {self.hessian!r}: must be one of {list(HESSIANS)}")
+        if self.solver not in SOLVERS:
+            raise SpecError(f"solver = {self.solver!r}: must be one of {list(SOLVERS)}")
         if self.weighting not in WEIGHTINGS:
             raise SpecError(f"weighting = {self.weighting!r}: must be one of {list(WEIGHTINGS)}")
         for name, (lo, hi) in self.bounds.items():
@@ -137,7 +144,8 @@ class FitResult:
     condition_number (cond JᵀJ in the scaled variables), r_squared (of y, unweighted), rmse [unit of y],
     s2 (residual variance factor), dof = m − p, residuals (one row per observation: ``id``, ``measured``,
     ``modelled``, ``residual`` = modelled − measured, ``sigma``, ``weighted_residual``, ``relative_error``),
-    Ipopt ``status`` and ``iterations``, ``wall_time`` [s] of the solve, ``hessian``, ``warnings``.
+    the ``solver`` ("Ipopt" or "scipy trf"), its ``status`` and ``iterations`` (trf: residual-and-Jacobian
+    sweeps of the model), ``wall_time`` [s] of the solve, ``hessian``, ``warnings``.
     """
 
     names: tuple[str, ...]
@@ -158,6 +166,7 @@ class FitResult:
     hessian: str
     warnings: tuple[str, ...] = ()
     jacobian_x: np.ndarray | None = field(default=None, repr=False)   # ∂r/∂x at the optimum (scaled x)
+    solver: str = "Ipopt"
 
     def value(self, name: str) -> float:
         """Fitted value of constant ``name`` [SI]."""
@@ -252,6 +261,9 @@ class _Problem:
     key: bytes | None = None                 # identifies model + constraints for the solver cache
     offset: np.ndarray | float = 0.0         # known part of y, added back to measured/modelled in reports
     symbolic: str = "SX"                     # "MX" when the model calls MX-only Functions (rootfinder)
+    #: θ [SI] → (ŷ (m,), ∂ŷ/∂θ (m, p)) from one numeric sweep, NaN where the model has no value; None: the
+    #: graph of ``model`` only
+    numeric: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]] | None = None
 
 
 _SOLVERS: dict[tuple, tuple[ca.Function, ca.Function]] = {}
@@ -365,6 +377,9 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
     data = np.concatenate([problem.measured, 1.0 / problem.sigma])
     lbx, ubx = problem.lower / problem.nominal, problem.upper / problem.nominal
     x0 = np.clip(np.ones(p) if start is None else np.asarray(start, float) / problem.nominal, lbx, ubx)
+    if (problem.numeric is not None and problem.constraints is None and options.solver == "auto"
+            and options.hessian == "gauss-newton" and not options.ipopt):
+        return _solve_trf(problem, x0, lbx, ubx)
     attempts = _BARRIERS if problem.symbolic == "MX" and "mu_strategy" not in options.ipopt else ({},)
     wall, iterations, pieces = 0.0, 0, {}
     for attempt in attempts:
@@ -385,7 +400,65 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
                           stats={k: st[k] for k in ("return_status", "iter_count") if k in st})
     r_opt, j_x = (np.asarray(v, float) for v in r_jac(sol["x"], data))
     return {"x": np.asarray(sol["x"], float).ravel(), "r": r_opt.ravel(), "J_x": j_x, "wall": wall,
-            "status": st["return_status"], "iterations": iterations}
+            "status": st["return_status"], "iterations": iterations, "solver": "Ipopt"}
+
+
+#: step, cost-decrease and gradient tolerances of `_solve_trf` (scipy's xtol, ftol, gtol; Ipopt's tol is 1e-12)
+TRF_TOL = 1e-12
+#: a trf stop is a solution only where the first-order optimality (`_first_order`) is at most this fraction of the
+#: start's or of max column |J|·|r| (the gradient's size at a point where r is orthogonal to every column):
+#: a trust region that shrank to nothing (every trial step refused, e.g. the model has no value around the point)
+#: also meets xtol. At the optimum of the 4-key fit of benchmarks/bench_calibration.py it is 1.6e-9 of |J|·|r|
+TRF_STATIONARITY = 1e-6
+
+
+def _first_order(x: np.ndarray, gradient: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
+    """First-order optimality of min ½|r|², lower ≤ x ≤ upper: |v ⊙ g|_∞ with g = Jᵀr and v_i the distance to the
+    bound that g_i points to (1 where that bound is infinite) — Coleman & Li's scaling, scipy's ``optimality``."""
+    toward = np.where(gradient < 0, upper - x, x - lower)
+    return float(np.max(np.abs(np.where(np.isfinite(toward), toward, 1.0) * gradient), initial=0.0))
+
+
+def _solve_trf(problem: _Problem, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarray) -> dict:
+    """The bounded least squares min ½‖r(x)‖², lbx ≤ x ≤ ubx, by scipy's trust-region reflective method (Branch,
+    Coleman & Li 1999, SIAM J. Sci. Comput. 21(1)) on r and ∂r/∂x of one `_Problem.numeric` sweep per iterate:
+    the residual of a trial point and, when the step is accepted, its Jacobian come from the same sweep. A
+    trial point where the model has no finite value shrinks the trust region; raise `SolverError` with the
+    solver's status at a start without a value or when it stops without meeting a tolerance."""
+    from scipy.optimize import least_squares
+
+    inv_sigma, nominal = 1.0 / problem.sigma, problem.nominal
+    last: dict = {}
+
+    def sweep(x: np.ndarray) -> dict:
+        if last.get("x") is None or not np.array_equal(last["x"], x):
+            y_hat, d_y = problem.numeric(x * nominal)
+            r, j = (y_hat - problem.measured) * inv_sigma, d_y * nominal[None, :] * inv_sigma[:, None]
+            finite = np.all(np.isfinite(r)) and np.all(np.isfinite(j))
+            last.update(x=np.array(x), r=r if finite else np.full_like(r, np.nan), j=j)
+        return last
+
+    t0 = time.perf_counter()
+    at_start = sweep(x0)
+    if not np.all(np.isfinite(at_start["r"])):
+        raise SolverError(f"least squares of {list(problem.names)}: the model has no finite value at the start "
+                          f"(implicit equations not converged or non-finite outputs)", status="start_not_finite")
+    start_first = _first_order(x0, at_start["j"].T @ at_start["r"], lbx, ubx)
+    sol = least_squares(lambda x: sweep(x)["r"], x0, jac=lambda x: sweep(x)["j"], bounds=(lbx, ubx),
+                        method="trf", xtol=TRF_TOL, ftol=TRF_TOL, gtol=TRF_TOL)
+    wall = time.perf_counter() - t0
+    first = _first_order(sol.x, sol.jac.T @ sol.fun, lbx, ubx)
+    size = float(np.max(np.linalg.norm(sol.jac, axis=0)) * np.linalg.norm(sol.fun))
+    limit = TRF_STATIONARITY * max(start_first, size)
+    status = f"trf_status_{sol.status}" if first <= limit else "trf_not_stationary"
+    if sol.status <= 0 or first > limit:
+        why = sol.message if first <= limit else (f"{sol.message}, but at a point that is not stationary "
+                                                  f"(first-order optimality {first:.3g} > {limit:.3g})")
+        raise SolverError(f"least squares (scipy trf) did not solve the fit of {list(problem.names)} after "
+                          f"{sol.nfev} sweeps: {why}", status=status,
+                          stats={"message": sol.message, "nfev": sol.nfev, "njev": sol.njev, "optimality": first})
+    return {"x": sol.x, "r": sol.fun, "J_x": sol.jac, "wall": wall, "status": sol.message,
+            "iterations": int(sol.nfev), "solver": "scipy trf"}
 
 
 def _fit(problem: _Problem, options: CalibrationOptions, start, cls=FitResult, strict: bool = False,
@@ -436,7 +509,7 @@ def _fit(problem: _Problem, options: CalibrationOptions, start, cls=FitResult, s
                r_squared=1.0 - float(resid @ resid) / ss_tot if ss_tot > 0 else 1.0,
                rmse=float(np.sqrt(np.mean(resid**2))), s2=s2, dof=dof, residuals=table, status=sol["status"],
                iterations=sol["iterations"], wall_time=sol["wall"], hessian=options.hessian,
-               warnings=tuple(notes), jacobian_x=sol["J_x"], **extra)
+               warnings=tuple(notes), jacobian_x=sol["J_x"], solver=sol["solver"], **extra)
 
 
 def _separability(names, corr: np.ndarray, jtj_x: np.ndarray, options: CalibrationOptions) -> list[str]:

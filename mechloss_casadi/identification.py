@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import functools
 import itertools
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import casadi as ca
@@ -32,8 +32,10 @@ from .calibration import DEFAULT_BOUNDS, CalibrationOptions, FitResult, _fit, _P
 from .engine.factors import FACTOR_NAMES, CalibrationFactors
 from .engine.spec import EngineSpec, spec_to_toml
 from .errors import DataError, SpecError
-from .model import COMPONENTS, EngineLossModel, ModelOptions, component_factors
+from .inline import inlined_outputs
+from .model import COMPONENTS, RESIDUAL_TOL, EngineLossModel, ModelOptions, component_factors
 from .units import to_si
+from .zero_copy import ZeroCopy
 
 #: Data channels a fit can use: the total loss and each component's power [W].
 CHANNELS: tuple[str, ...] = ("N_total", *COMPONENTS)
@@ -205,18 +207,13 @@ class ParameterProblem:
         mapped = model.mapped(m, symbolic=True)
 
         def predict(theta: ca.MX) -> ca.MX:
-            k = ca.MX(ca.DM(base))
-            for j, i in enumerate(fidx):
-                k[i] = theta[j]
             call = {n: ca.MX(ca.DM(v)) for n, v in args.items() if n not in ("factors", "params")}
-            call["factors"] = ca.repmat(k, 1, m)
-            if physical:
-                call["params"] = ca.repmat(theta[len(fidx):], 1, m)
-            out = mapped.call(call)
-            rows = [out["N_total"] if c == "N_total" else out["power"][COMPONENTS.index(c), :] for c in channels]
-            return ca.vec(ca.vertcat(*rows).T)          # channel-major: all points of channel 1, then 2, ...
+            call["factors"] = ca.repmat(_factors(base, fidx, theta), 1, m)
+            call["params"] = ca.repmat(theta[len(fidx):], 1, m)
+            return ca.vec(_channels(mapped.call(call), channels).T)   # channel-major: all points of channel 1, ...
 
         self._predict = predict if physical else linear
+        self._numeric = _sweep(model, fs, args, channels) if physical else None
         self.theta0, self.lower, self.upper, self.nominal = fs.theta0, fs.lower, fs.upper, fs.scale()
         self.ids = [f"{pid}:{c}" for c in channels for pid in points["point_id"]]
         self._key = f"parameter-problem-{next(self._count)}-{id(self)}".encode()
@@ -237,9 +234,50 @@ class ParameterProblem:
         y = np.concatenate([np.asarray(channels[c][0], float) for c in self.channels])
         sigma = np.concatenate([np.asarray(channels[c][1], float) for c in self.channels])
         problem = _Problem(names=self.keys, model=self._predict, measured=y, sigma=sigma, nominal=self.nominal,
-                           lower=self.lower, upper=self.upper, ids=self.ids, symbolic=self._symbolic, key=self._key)
+                           lower=self.lower, upper=self.upper, ids=self.ids, symbolic=self._symbolic, key=self._key,
+                           numeric=self._numeric)
         fit = _fit(problem, self.options, theta0)
         return _report(self.spec, self.free_set, fit, problem, self.options)
+
+
+def _factors(base: np.ndarray, index: Sequence[int], theta: ca.MX) -> ca.MX:
+    """The factor vector of [T18 Eq. 65]: ``base`` with entries ``index`` taken from the first entries of theta."""
+    k = ca.MX(ca.DM(base))
+    for j, i in enumerate(index):
+        k[i] = theta[j]
+    return k
+
+
+def _channels(out: Mapping[str, ca.MX], channels: Sequence[str]) -> ca.MX:
+    """The rows of ``channels`` in model outputs ``out`` (N_total, component powers), one row per channel."""
+    return ca.vertcat(*[out["N_total"] if c == "N_total" else out["power"][COMPONENTS.index(c), :] for c in channels])
+
+
+def _sweep(model: EngineLossModel, fs: FreeSet, args: Mapping[str, np.ndarray], channels: Sequence[str]
+           ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
+    """θ [SI] → (ŷ, ∂ŷ/∂θ), channel-major as the residuals: per point one flat graph of the model
+    (`inline.inlined_outputs`: value and forward Jacobian share every intermediate and the Newton solve),
+    mapped over the points on 2 threads; ŷ is NaN at a point whose implicit equations did not converge
+    (``residual_norm`` > `model.RESIDUAL_TOL` or not finite)."""
+    f, m, p, c = model.function, args["speed"].shape[1], len(fs.keys), len(channels)
+    fixed = {n: v for n, v in args.items() if n not in ("factors", "params")}
+    sym = {n: ca.MX.sym(n, *f.size_in(n)) for n in fixed}
+    theta = ca.MX.sym("theta", p)
+    k = len(fs.factor_keys)
+    base = np.asarray(model.spec.calibration.vector(), float)
+    out = inlined_outputs(f, {**sym, "factors": _factors(base, fs.factor_index, theta), "params": theta[k:]})
+    y = _channels(out, channels)
+    point = ca.Function("fit_sweep", [*sym.values(), theta], [y, ca.densify(ca.jacobian(y, theta)),
+                                                              out["residual_norm"]],
+                        [*sym, "theta"], ["y", "jac", "residual_norm"])
+    run = ZeroCopy(point.map(m, "thread", 2) if m > 1 else point)
+
+    def numeric(values: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        res = run(**fixed, theta=np.repeat(np.asarray(values, float)[:, None], m, axis=1))
+        y_hat = np.where(res["residual_norm"] <= RESIDUAL_TOL, res["y"], np.nan)
+        return y_hat.ravel(), res["jac"].reshape(c, m, p).reshape(c * m, p)
+
+    return numeric
 
 
 def fit_parameters(spec: EngineSpec, free: Sequence[str], data: Observations, *,
