@@ -405,11 +405,15 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
 
 #: step, cost-decrease and gradient tolerances of `_solve_trf` (scipy's xtol, ftol, gtol; Ipopt's tol is 1e-12)
 TRF_TOL = 1e-12
-#: a trf stop is a solution only where the first-order optimality (`_first_order`) is at most this fraction of the
-#: start's or of max column |J|·|r| (the gradient's size at a point where r is orthogonal to every column):
-#: a trust region that shrank to nothing (every trial step refused, e.g. the model has no value around the point)
-#: also meets xtol. At the optimum of the 4-key fit of benchmarks/bench_calibration.py it is 1.6e-9 of |J|·|r|
+#: trf's gtol stop (status 1) is stationary by construction; its ftol and xtol stops (2-4) count only where the
+#: first-order optimality (`_first_order`) is at most this fraction of max column |J|·|r| (its size where r is
+#: not orthogonal to J) or the fit is exact (`TRF_EXACT`): trial points without a model value shrink the trust
+#: region, and the tiny steps that follow also meet ftol and xtol. At the optimum of the 4-key fit of
+#: benchmarks/bench_calibration.py the fraction is 1.6e-9
 TRF_STATIONARITY = 1e-6
+#: weighted residuals |r_i| below this (data matched to 1e-8 σ: the model's own roundoff and Newton tolerance)
+#: make a fit exact, whatever the direction of its roundoff gradient
+TRF_EXACT = 1e-8
 
 
 def _first_order(x: np.ndarray, gradient: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> float:
@@ -424,7 +428,8 @@ def _solve_trf(problem: _Problem, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarr
     Coleman & Li 1999, SIAM J. Sci. Comput. 21(1)) on r and ∂r/∂x of one `_Problem.numeric` sweep per iterate:
     the residual of a trial point and, when the step is accepted, its Jacobian come from the same sweep. A
     trial point where the model has no finite value shrinks the trust region; raise `SolverError` with the
-    solver's status at a start without a value or when it stops without meeting a tolerance."""
+    solver's status at a start without a value, when it stops without meeting a tolerance, or at a point that is
+    not stationary (`TRF_STATIONARITY`)."""
     from scipy.optimize import least_squares
 
     inv_sigma, nominal = 1.0 / problem.sigma, problem.nominal
@@ -439,23 +444,21 @@ def _solve_trf(problem: _Problem, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarr
         return last
 
     t0 = time.perf_counter()
-    at_start = sweep(x0)
-    if not np.all(np.isfinite(at_start["r"])):
+    if not np.all(np.isfinite(sweep(x0)["r"])):
         raise SolverError(f"least squares of {list(problem.names)}: the model has no finite value at the start "
                           f"(implicit equations not converged or non-finite outputs)", status="start_not_finite")
-    start_first = _first_order(x0, at_start["j"].T @ at_start["r"], lbx, ubx)
     sol = least_squares(lambda x: sweep(x)["r"], x0, jac=lambda x: sweep(x)["j"], bounds=(lbx, ubx),
                         method="trf", xtol=TRF_TOL, ftol=TRF_TOL, gtol=TRF_TOL)
     wall = time.perf_counter() - t0
     first = _first_order(sol.x, sol.jac.T @ sol.fun, lbx, ubx)
-    size = float(np.max(np.linalg.norm(sol.jac, axis=0)) * np.linalg.norm(sol.fun))
-    limit = TRF_STATIONARITY * max(start_first, size)
-    status = f"trf_status_{sol.status}" if first <= limit else "trf_not_stationary"
-    if sol.status <= 0 or first > limit:
-        why = sol.message if first <= limit else (f"{sol.message}, but at a point that is not stationary "
-                                                  f"(first-order optimality {first:.3g} > {limit:.3g})")
+    limit = TRF_STATIONARITY * float(np.max(np.linalg.norm(sol.jac, axis=0)) * np.linalg.norm(sol.fun))
+    exact = float(np.max(np.abs(sol.fun), initial=0.0)) <= TRF_EXACT
+    if sol.status <= 0 or (sol.status > 1 and first > limit and not exact):
+        why = sol.message if sol.status <= 0 else (f"{sol.message}, but at a point that is not stationary "
+                                                   f"(first-order optimality {first:.3g} > {limit:.3g})")
         raise SolverError(f"least squares (scipy trf) did not solve the fit of {list(problem.names)} after "
-                          f"{sol.nfev} sweeps: {why}", status=status,
+                          f"{sol.nfev} sweeps: {why}",
+                          status=f"trf_status_{sol.status}" if sol.status <= 0 else "trf_not_stationary",
                           stats={"message": sol.message, "nfev": sol.nfev, "njev": sol.njev, "optimality": first})
     return {"x": sol.x, "r": sol.fun, "J_x": sol.jac, "wall": wall, "status": sol.message,
             "iterations": int(sol.nfev), "solver": "scipy trf"}

@@ -1,4 +1,4 @@
-"""Calibration of any parameter set: Eq-65 factors and physical engine parameters in one Ipopt NLP.
+"""Calibration of any parameter set: Eq-65 factors and physical engine parameters in one least-squares fit.
 
 The free set mixes factors of [T18 Eq. 65] (``calibration.k_bear``, ``calibration.k2_pis_per_rpm``, ...)
 and freeable engine parameters (``bearings.rod_clearance_ratio_1``, ``piston.top.tangential_force_N``, see
@@ -6,7 +6,11 @@ and freeable engine parameters (``bearings.rod_clearance_ratio_1``, ``piston.top
 component powers ``piston``, ``bearings``, ``valvetrain``, ``coolant_pump``, ``oil_pump``, ``fuel_pump``
 [W], each with its 1-sigma, as a strip-down or motoring test gives them. Least squares with the same
 statistics as `calibration` (scaled variables x = θ/|θ₀|, exact derivatives through ``cycle_losses`` by
-AD, Gauss-Newton Hessian, bounds = the schema's plausible ranges), plus what total-loss data need:
+AD, Gauss-Newton Hessian, bounds = the schema's plausible ranges), plus what total-loss data need. Solver: with
+physical parameters free, scipy's trust-region reflective least squares on one sweep per iterate that gives the
+residual and its exact Jacobian together (`_sweep`: the model's graph flattened by `inline`, so value and
+derivative share the Newton solve; `CalibrationOptions.solver`); factors only, an Ipopt NLP on the component
+powers evaluated once. The identifiability report:
 
 - the singular values of the scaled Fisher matrix F = J_xᵀJ_x (J_x = ∂r/∂x): a small one is a
   direction of the parameters the data cannot see;
@@ -172,9 +176,10 @@ def free_set(spec: EngineSpec, free: Sequence[str]) -> FreeSet:
 
 
 class ParameterProblem:
-    """The NLP of `fit_parameters` for one engine, free set, points, traces and channel names, built once;
-    `fit` solves it for new measured values and sigmas with the same Ipopt solver (y and σ are parameters of
-    the NLP), e.g. a Monte Carlo over noise draws."""
+    """The least-squares problem of `fit_parameters` for one engine, free set, points, traces and channel names,
+    built once (model, its flat value + Jacobian sweep mapped over the points, or the Ipopt NLP); `fit` solves it
+    for new measured values and sigmas (y and σ are data, not part of what is built), e.g. a Monte Carlo over
+    noise draws."""
 
     _count = itertools.count()
 
@@ -283,7 +288,7 @@ def _sweep(model: EngineLossModel, fs: FreeSet, args: Mapping[str, np.ndarray], 
 def fit_parameters(spec: EngineSpec, free: Sequence[str], data: Observations, *,
                    options: CalibrationOptions | None = None, n_samples: int = 180,
                    start: Mapping[str, float] | None = None) -> ParameterFit:
-    """Fit the ``free`` keys to ``data`` (one Ipopt NLP, exact derivatives); ``start`` in SI (default: the
+    """Fit the ``free`` keys to ``data`` (bounded least squares, exact derivatives); ``start`` in SI (default: the
     spec's values). The model is built on ``n_samples`` crank-angle samples (the traces' grid); to re-fit
     the same design to other values, build a `ParameterProblem` once."""
     problem = ParameterProblem(spec, free, data.points, data.traces, tuple(data.channels), n_samples=n_samples,

@@ -324,7 +324,7 @@ def run_parameter_calibration(data_dir, spec: EngineSpec, free: Sequence[str], o
                         f"{fit.fit.ci95[i, 1] / unit:.6g}])"]
     summary = "\n\n".join([
         f"# mechloss calibration of {list(fit.keys)}: {spec.name} on {Path(data_dir).name}",
-        f"{len(fit.fit.residuals)} observations ({', '.join(data.channels)}), Ipopt {fit.fit.status} in "
+        f"{len(fit.fit.residuals)} observations ({', '.join(data.channels)}), {fit.fit.solver} {fit.fit.status} in "
         f"{fit.fit.iterations} iterations, R2 = {fit.fit.r_squared:.5f}, RMSE = {fit.fit.rmse:.4g} W, "
         f"s2 = {fit.fit.s2:.3g}",
         markdown_table(fit.table(), index=False), *profiled, "## Identifiability",

@@ -78,7 +78,7 @@ def test_ties_go_to_the_earlier_candidate():
 @pytest.mark.parametrize("channels", ["total", "components"])
 def test_predicted_sigma_is_the_calibration_sigma_on_a_virtual_bench(channels):
     from mechloss_casadi import EngineLossModel, ModelOptions
-    from mechloss_casadi.identification import bench_observations, fit_parameters
+    from mechloss_casadi.identification import bench_observations, fit_parameters, free_set
     from mechloss_casadi.virtual_bench import Noise, measure, model_truth
 
     free = ["calibration.k_bear", "calibration.k_valv", "piston.top.tangential_force_N"]
@@ -90,8 +90,10 @@ def test_predicted_sigma_is_the_calibration_sigma_on_a_virtual_bench(channels):
     bench = measure(truth, model, Noise.off(), components=True, stated=Noise())   # exact readings, Table 2 σ
     fit = fit_parameters(SPEC, free, bench_observations(bench, model, channels))
     assert fit.fit.values == pytest.approx(design.candidates.free.theta0, rel=1e-6)
-    # the fit reports s·√diag((JᵀJ)⁻¹) with s² the residual variance; the design assumes σ known (s = 1)
-    reported = fit.fit.std_error / np.sqrt(fit.fit.s2)
+    # the fit reports s·√diag((JᵀJ)⁻¹) with s² the residual variance; the design assumes σ known (s = 1). Exact
+    # readings can be matched exactly (s² = 0), so √diag((JᵀJ)⁻¹) from the fit's Jacobian at its optimum
+    j_theta = fit.fit.jacobian_x / free_set(SPEC, free).scale()
+    reported = np.sqrt(np.diag(np.linalg.inv(j_theta.T @ j_theta)))
     assert reported == pytest.approx(design.candidates.sigma(design.chosen), rel=1e-6)
 
 

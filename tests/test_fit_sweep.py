@@ -138,10 +138,14 @@ def test_trf_keeps_the_bounds_and_reaches_the_constrained_least_squares_optimum(
 
 
 def test_trf_failure_raises_with_the_solvers_status():
-    """A model without a value at the start, and one that has none away from it (every step refused until the
-    evaluation budget is spent: trf status 0): `SolverError` with the status, never a silent result."""
+    """ŷ = A θ with the optimum at b = 2.2 (closed form): (1) no value at the start; (2) no value away from the
+    start (every trial refused until the trust region collapses onto the start, whose zero step meets xtol);
+    (3) no value beyond b = 1.5, so the accepted steps shrink against that edge until one meets xtol. (2) and (3)
+    stop at points that are not stationary. Each raises `SolverError` with its status, never a silent result."""
     y = np.array([1.0, 3.0, 2.0, 5.0])
     design = np.column_stack([np.ones(4), np.arange(4.0)])
+    assert np.linalg.lstsq(design, y, rcond=None)[0][1] == pytest.approx(1.1)
+    y = 2.0 * y                                                 # optimum b = 2.2
     with pytest.raises(SolverError, match="no finite value at the start") as exc:
         cal._fit(_problem(lambda th: (np.full(4, np.nan), design), y), cal.CalibrationOptions(), np.ones(2))
     assert exc.value.status == "start_not_finite"
@@ -150,6 +154,13 @@ def test_trf_failure_raises_with_the_solvers_status():
     def only_at_start(th):
         return (design @ th if np.array_equal(th, start) else np.full(4, np.inf)), design
 
-    with pytest.raises(SolverError, match="not stationary") as exc:
+    with pytest.raises(SolverError, match=r"did not solve.*not stationary") as exc:
         cal._fit(_problem(only_at_start, y), cal.CalibrationOptions(), start)
     assert exc.value.status == "trf_not_stationary" and exc.value.stats["nfev"] > 1
+
+    def up_to_one_and_a_half(th):
+        return (design @ th if th[1] <= 1.5 else np.full(4, np.nan)), design
+
+    with pytest.raises(SolverError, match="not stationary") as exc:
+        cal._fit(_problem(up_to_one_and_a_half, y), cal.CalibrationOptions(), start)
+    assert exc.value.status == "trf_not_stationary"
