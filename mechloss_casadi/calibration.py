@@ -57,7 +57,6 @@ from .components.oil_pump import OilPump, gallery_pressure_drop, oil_flow
 from .engine.factors import FACTOR_NAMES, CalibrationFactors
 from .engine.spec import EngineSpec, spec_to_toml
 from .errors import DataError, SolverError, SpecError
-from .inline import inlined_outputs
 from .model import COMPONENTS, FRICTION, EngineLossModel, component_factors
 from .units import from_si, to_si
 from .zero_copy import ZeroCopy
@@ -683,12 +682,12 @@ def _input_sigma(bench: BenchData, model: EngineLossModel, points: pd.DataFrame,
 
 @functools.lru_cache(maxsize=4)
 def _input_gradient(model: EngineLossModel, m: int) -> ZeroCopy:
-    """∂N_total/∂u of the measured model inputs u (`MODEL_INPUT_CHANNELS`, one reverse sweep through the flat
-    graph, `inline`: no second Newton solve) mapped over ``m`` points (2 threads), built once per model and m;
-    called on numpy memory (`zero_copy.ZeroCopy`)."""
+    """∂N_total/∂u of the measured model inputs u (`MODEL_INPUT_CHANNELS`, one reverse sweep through the model
+    inlined: no second Newton solve) mapped over ``m`` points (2 threads), built once per model and m; called on
+    numpy memory (`zero_copy.ZeroCopy`)."""
     f = model.function
     sym = {name: ca.MX.sym(name, *f.size_in(name)) for name in f.name_in()}
-    total = inlined_outputs(f, sym)["N_total"]
+    total = f.call(sym, True, False)["N_total"]
     u = [sym[n] for n in MODEL_INPUT_CHANNELS]
     grad = ca.Function("loss_input_gradient", list(sym.values()), [ca.densify(ca.jacobian(total, ca.vertcat(*u)))],
                        list(sym), ["grad"])

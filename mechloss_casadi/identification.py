@@ -8,9 +8,9 @@ component powers ``piston``, ``bearings``, ``valvetrain``, ``coolant_pump``, ``o
 statistics as `calibration` (scaled variables x = θ/|θ₀|, exact derivatives through ``cycle_losses`` by
 AD, Gauss-Newton Hessian, bounds = the schema's plausible ranges), plus what total-loss data need. Solver: with
 physical parameters free, scipy's trust-region reflective least squares on one sweep per iterate that gives the
-residual and its exact Jacobian together (`_sweep`: the model's graph flattened by `inline`, so value and
-derivative share the Newton solve; `CalibrationOptions.solver`); factors only, an Ipopt NLP on the component
-powers evaluated once. The identifiability report:
+residual and its exact Jacobian together (`_sweep`: the model inlined, so value and derivative share the Newton
+solve; `CalibrationOptions.solver`); factors only, an Ipopt NLP on the component powers evaluated once. The
+identifiability report:
 
 - the singular values of the scaled Fisher matrix F = J_xᵀJ_x (J_x = ∂r/∂x): a small one is a
   direction of the parameters the data cannot see;
@@ -36,7 +36,6 @@ from .calibration import DEFAULT_BOUNDS, CalibrationOptions, FitResult, _fit, _P
 from .engine.factors import FACTOR_NAMES, CalibrationFactors
 from .engine.spec import EngineSpec, spec_to_toml
 from .errors import DataError, SpecError
-from .inline import inlined_outputs
 from .model import COMPONENTS, RESIDUAL_TOL, EngineLossModel, ModelOptions, component_factors
 from .units import to_si
 from .zero_copy import ZeroCopy
@@ -260,17 +259,17 @@ def _channels(out: Mapping[str, ca.MX], channels: Sequence[str]) -> ca.MX:
 
 def _sweep(model: EngineLossModel, fs: FreeSet, args: Mapping[str, np.ndarray], channels: Sequence[str]
            ) -> Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]:
-    """θ [SI] → (ŷ, ∂ŷ/∂θ), channel-major as the residuals: per point one flat graph of the model
-    (`inline.inlined_outputs`: value and forward Jacobian share every intermediate and the Newton solve),
-    mapped over the points on 2 threads; ŷ is NaN at a point whose implicit equations did not converge
-    (``residual_norm`` > `model.RESIDUAL_TOL` or not finite)."""
+    """θ [SI] → (ŷ, ∂ŷ/∂θ), channel-major as the residuals: per point one flat graph (``cycle_losses`` inlined, not
+    called: the derivative of a call is a Function that evaluates the called graph and its Newton solve again),
+    so value and forward Jacobian share every intermediate; mapped over the points on 2 threads. ŷ is NaN at a
+    point whose implicit equations did not converge (``residual_norm`` > `model.RESIDUAL_TOL` or not finite)."""
     f, m, p, c = model.function, args["speed"].shape[1], len(fs.keys), len(channels)
     fixed = {n: v for n, v in args.items() if n not in ("factors", "params")}
     sym = {n: ca.MX.sym(n, *f.size_in(n)) for n in fixed}
     theta = ca.MX.sym("theta", p)
     k = len(fs.factor_keys)
     base = np.asarray(model.spec.calibration.vector(), float)
-    out = inlined_outputs(f, {**sym, "factors": _factors(base, fs.factor_index, theta), "params": theta[k:]})
+    out = f.call({**sym, "factors": _factors(base, fs.factor_index, theta), "params": theta[k:]}, True, False)
     y = _channels(out, channels)
     point = ca.Function("fit_sweep", [*sym.values(), theta], [y, ca.densify(ca.jacobian(y, theta)),
                                                               out["residual_norm"]],

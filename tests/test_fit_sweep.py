@@ -1,10 +1,9 @@
-"""The fast path of fits through the whole model: one flat value + Jacobian sweep per iterate (`inline`,
-`identification._sweep`) driven by scipy's trust-region reflective least squares (`calibration._solve_trf`).
+"""The fast path of fits through the whole model: one value + Jacobian sweep per iterate (`identification._sweep`)
+driven by scipy's trust-region reflective least squares (`calibration._solve_trf`).
 
 References: central differences of the compiled model (`EngineLossModel.evaluate`, another code path), the
 closed-form optimum of a linear least-squares problem, known true parameters of noise-free virtual data."""
 
-import casadi as ca
 import numpy as np
 import pytest
 
@@ -13,7 +12,6 @@ from mechloss_casadi import calibration as cal
 from mechloss_casadi import parameters as prm
 from mechloss_casadi.errors import SolverError, SpecError
 from mechloss_casadi.identification import Observations, ParameterProblem, _sweep, fit_parameters, free_set
-from mechloss_casadi.inline import inlined_outputs
 from mechloss_casadi.points import reference_map
 
 OPT = ModelOptions(n_samples=180)
@@ -29,30 +27,6 @@ def points_traces():
     points = points[points["point_id"].isin(["n1000_l25", "n2500_l50", "n4000_l100"])].reset_index(drop=True)
     traces = EngineLossModel(SPEC, OPT).complete_traces(points, None)
     return points, {k: traces[k] for k in ("p_cyl", "p_v2", "p_v3")}
-
-
-def test_inlined_graph_has_no_mx_call_and_its_jacobian_is_the_central_difference():
-    """Nested MX Functions (one with a rootfinder inside) inlined: only the rootfinder stays a call; the value
-    is the closed form (cube root) and the Jacobian the central difference of the original Function."""
-    x, p, z = ca.MX.sym("x", 2), ca.MX.sym("p"), ca.MX.sym("z", 2)
-    cube_root = ca.rootfinder("cube_root", "newton", ca.Function("g", [z, p], [z**3 - p]))
-    twice_sin = ca.Function("twice_sin", [x], [2.0 * ca.sin(x)])
-    middle = ca.Function("middle", [x, p], [twice_sin(x) + cube_root(x, p), ca.sumsqr(x)])
-    outer = ca.Function("outer", [x, p], [middle(x, p)[0] * p, middle(x, p)[1]], ["x", "p"], ["a", "b"])
-    sx, sp = ca.MX.sym("X", 2), ca.MX.sym("P")
-    out = inlined_outputs(outer, {"x": sx, "p": sp})
-    value = ca.Function("value", [sx, sp], [out["a"], out["b"]])
-    assert [value.instruction_MX(k).which_function().name() for k in range(value.n_instructions())
-            if value.instruction_id(k) == ca.OP_CALL] == ["cube_root"]
-    flat = ca.Function("flat", [sx, sp], [out["a"], ca.jacobian(out["a"], ca.vertcat(sx, sp))])
-    v = np.array([0.3, 0.7, 2.0])
-    a, jac = (np.asarray(m, float) for m in flat(v[:2], v[2]))
-    assert a.ravel() == pytest.approx((2 * np.sin(v[:2]) + np.cbrt(v[2])) * v[2], rel=1e-12)
-    h = 1e-6
-    fd = np.column_stack([(np.asarray(outer(*np.split(v + h * e, [2]))[0], float)
-                           - np.asarray(outer(*np.split(v - h * e, [2]))[0], float)).ravel() / (2 * h)
-                          for e in np.eye(3)])
-    assert jac == pytest.approx(fd, rel=1e-7, abs=1e-9)
 
 
 def test_sweep_values_are_the_models_and_its_jacobian_the_central_difference(points_traces):
