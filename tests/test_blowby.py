@@ -78,6 +78,21 @@ def test_mass_conservation_and_periodicity():
     assert np.mean(res.crankcase_mass_flow) == pytest.approx(res.mass_flow, rel=2e-2)  # rectangle vs RK4
 
 
+def test_columns_solved_together_equal_each_column_solved_alone():
+    """Columns leave the shooting as they become periodic (a motored, a part-load and a full-load trace converge
+    after different numbers of cycles): stacked, each column's traces and blow-by are those of its own solve."""
+    grid = CycleGrid(180)
+    columns = np.stack([synthetic_cylinder(grid, p_max) for p_max in (40e5, 90e5, 180e5)], axis=1)
+    omega = np.array([1000.0, 2500.0, 4000.0]) * math.pi / 30
+    both = bb.inter_ring_pressures(BB, PACK, columns, omega, grid)
+    for j in range(3):
+        alone = bb.inter_ring_pressures(BB, PACK, columns[:, j], omega[j], grid)
+        for stacked, own in ((both.p_v2[:, j], alone.p_v2), (both.p_v3[:, j], alone.p_v3)):
+            np.testing.assert_allclose(stacked, own, rtol=1e-6, atol=1e-8 * columns[:, j].max())
+        assert both.mass_flow[j] == pytest.approx(alone.mass_flow, rel=1e-6)
+    assert both.periodicity_error < 1e-8 * columns.max()
+
+
 def test_periodic_state_holds_under_independent_integrator():
     grid = CycleGrid(180)
     omega = 2000 * math.pi / 30
