@@ -88,6 +88,17 @@ class CycleGrid:
                             f"{math.degrees(self.step):.6g} deg; choose n_samples so that it is")
         return int(np.rint(k)) % self.n_samples
 
+    def own_frame(self, traces, angles, inverse: bool = False):
+        """Engine-frame traces, column k of a cylinder firing ``angles[k]`` [rad] after cylinder 1, as each
+        cylinder's own frame (its firing TDC at α = 0: y_k(α + angles[k])), or back with ``inverse``; numpy
+        (..., n, z) with the samples on the second-last axis, or CasADi (n, z)."""
+        sign = 1.0 if inverse else -1.0
+        if isinstance(traces, ca.SX | ca.MX | ca.DM):
+            return ca.horzcat(*[self.delay(traces[:, k], sign * float(a)) for k, a in enumerate(angles)])
+        arr = np.asarray(traces)
+        return np.stack([np.roll(arr[..., k], self.shift_samples(sign * float(a)), axis=-1)
+                         for k, a in enumerate(angles)], axis=-1)
+
     def delay(self, values, angle: float):
         """Trace of a cylinder that fires ``angle`` [rad] after cylinder 1: y_k(α) = y_1(α − angle)."""
         k = self.shift_samples(angle)

@@ -171,3 +171,51 @@ def test_inter_ring_solutions_are_cached_per_point_and_bit_identical(monkeypatch
     other = spec.replace(piston=spec.piston.replace(top=spec.piston.top.replace(end_gap=2 * spec.piston.top.end_gap)))
     changed = tr.interring_traces(other, grid, p_cyl, points["speed"])
     assert solved == [1, 3] and not np.array_equal(changed["p_v2"], fresh["p_v2"])
+
+
+def test_cylinders_with_one_own_frame_trace_share_a_solution_shifted_to_each_cylinder(monkeypatch):
+    """A synthetic trace is one trace phase-shifted per cylinder: it is solved once per point (the labyrinth is
+    shift-invariant on the grid) and each cylinder gets it in its own crank angle, equal to solving that
+    cylinder's engine-frame column directly; cylinders with traces of their own are solved one by one."""
+    from mechloss_casadi import load_engine
+    from mechloss_casadi.cycle import CycleGrid
+    from mechloss_casadi.engine import traces as tr
+    from mechloss_casadi.points import reference_map
+
+    spec = load_engine("tormos2018")
+    grid = CycleGrid(180)
+    points = reference_map(spec).iloc[[0, 27]].reset_index(drop=True)
+    p_cyl = tr.synthetic_traces(spec, grid, points)["p_cyl"]
+    columns = []
+    original = bb.inter_ring_pressures
+    monkeypatch.setattr(tr, "inter_ring_pressures", lambda *a: columns.append(a[2].shape[1]) or original(*a))
+    tr.clear_interring_cache()
+    shared = tr.interring_traces(spec, grid, p_cyl, points["speed"])
+    assert columns == [2]                                       # one column per point, not 2 × 4
+    for i in range(2):
+        own = original(spec.blowby, spec.piston, p_cyl[i], float(points["speed"][i]), grid)
+        np.testing.assert_allclose(shared["p_v2"][i], own.p_v2, rtol=1e-6)
+        np.testing.assert_allclose(shared["p_v3"][i], own.p_v3, rtol=1e-6)
+        assert shared["blowby"][i] == pytest.approx(own.volume_flow_total, rel=1e-6)
+    distinct = p_cyl * np.r_[1.0, 1.02, 1.04, 1.06][None, None, :]
+    tr.interring_traces(spec, grid, distinct, points["speed"])
+    assert columns == [2, 8]
+
+
+def test_own_frame_round_trip_numpy_and_casadi():
+    import casadi as ca
+
+    from mechloss_casadi.cycle import CycleGrid
+
+    grid = CycleGrid(36)
+    angles = np.radians([0.0, 540.0, 180.0, 360.0])
+    one = np.sin(grid.alpha) + 0.1 * grid.alpha
+    # engine frame by index arithmetic: cylinder k fires angles[k] later, y_k[i] = one[i − s_k]
+    engine = np.stack([one[(np.arange(36) - round(a / grid.step)) % 36] for a in angles], axis=1)
+    np.testing.assert_array_equal(grid.own_frame(engine, angles), np.tile(one[:, None], (1, 4)))
+    np.testing.assert_array_equal(grid.own_frame(grid.own_frame(engine, angles), angles, inverse=True), engine)
+    stacked = np.stack([engine, 2 * engine])                 # (points, n, z)
+    np.testing.assert_array_equal(grid.own_frame(stacked, angles)[1], 2 * np.tile(one[:, None], (1, 4)))
+    symbolic = ca.MX.sym("p", 36, 4)
+    own = ca.Function("own", [symbolic], [grid.own_frame(symbolic, angles)])
+    np.testing.assert_array_equal(np.asarray(own(engine)), grid.own_frame(engine, angles))

@@ -27,11 +27,7 @@ if TYPE_CHECKING:
 
 def own_frame(geometry: Geometry, grid: CycleGrid, traces: np.ndarray, inverse: bool = False) -> np.ndarray:
     """Engine-frame traces (points, n, z) → each cylinder relative to its own firing TDC (or back)."""
-    angles = geometry.firing_angles
-    sign = 1.0 if inverse else -1.0
-    cols = [np.moveaxis(grid.delay(np.moveaxis(traces[:, :, k], 0, 1), sign * angles[k]), 0, 1)
-            for k in range(traces.shape[2])]
-    return np.stack(cols, axis=2)
+    return grid.own_frame(traces, geometry.firing_angles, inverse)
 
 
 def imep_of_traces(geometry: Geometry, grid: CycleGrid, traces: np.ndarray) -> np.ndarray:

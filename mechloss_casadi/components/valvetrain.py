@@ -779,14 +779,6 @@ def _roller_slip(vt: ValveTrain, grid: CycleGrid, omega, v_roll, load, gate, F_N
     return xp.fabs(omega_f) * vt.roller_radius, gate * xp.fabs(force * v_slip)
 
 
-def _own_frame_pressure(p_cyl, grid: CycleGrid, firing_angles):
-    """Column k shifted to cylinder k's own crank angle: p_k(α + φ_k) (numpy or CasADi)."""
-    xp = backend.namespace(p_cyl)
-    cols = [grid.delay(p_cyl[:, k:k + 1] if xp is backend.CA else np.asarray(p_cyl)[:, k:k + 1], -float(phi))
-            for k, phi in enumerate(firing_angles)]
-    return xp.hstack(cols) if xp is backend.CA else np.hstack(cols)
-
-
 def _check_inputs(alpha, omega, mu, alpha_pv, p_cyl, grid: CycleGrid, firing_angles) -> None:
     if grid.strokes != 4:
         raise SpecError(f"valvetrain: grid.strokes = {grid.strokes}: the valve timing is defined for 4-stroke only")
@@ -821,7 +813,7 @@ def valvetrain_power(vt: ValveTrain, alpha, omega, mu, alpha_pv, p_cyl, grid: Cy
     sym_type = next((type(v) for v in (omega, mu, alpha_pv, p_cyl, p_intake_port, p_exhaust_port)
                      if backend.is_symbolic(v)), None)
     conv = (lambda a: sym_type(ca.DM(np.asarray(a, float)))) if symbolic else (lambda a: np.asarray(a, float))
-    p_own = _own_frame_pressure(p_cyl if backend.is_symbolic(p_cyl) else conv(p_cyl), grid, firing_angles)
+    p_own = grid.own_frame(p_cyl if backend.is_symbolic(p_cyl) else conv(p_cyl), firing_angles)
     ports = {"intake": vt.intake_port_pressure if p_intake_port is None else p_intake_port,
              "exhaust": vt.exhaust_port_pressure if p_exhaust_port is None else p_exhaust_port}
     traces = {k: _kind_traces(vt, k, grid, omega, mu, alpha_pv, p_own, ports[k], conv) for k in KINDS}

@@ -12,11 +12,11 @@ Combustion Engine Fundamentals", App. C, Eqs C.8–C.9), flow area = ring end ga
 This is a numpy pre-processor of a measured or synthetic cylinder-pressure trace: it gives p_v2, p_v3 for
 the ring normal forces [T18 Eq. 6] (the paper takes them from "a blow-by model", its ref. [36], which
 it does not state — docs/errata.md #22). The periodic steady state is found by quasi-Newton shooting on the
-start pressures (each iteration integrates one cycle with classical RK4 at the grid step; the first one
-also integrates the finite-difference Jacobian columns, later ones update that Jacobian by Broyden's rule:
-6 cycles of one column instead of 5 of three on the reference map, 1.5× faster; a column leaves the shooting
-once it is periodic, so later cycles integrate only the others: 128 map points 6.7 → 6.1 ms each), not by
-running many cycles until they settle.
+start pressures, not by running many cycles until they settle: each iteration integrates one cycle with
+classical RK4 at the grid step, and the Jacobian of the cycle map is updated by Broyden's rule from −I (the
+start pressures are nearly forgotten within one cycle, so no finite differences are needed); a column leaves
+the shooting once it is periodic. 128 map points: 7 cycles, 2 394 column-cycles instead of 4 096 with
+finite differences in the first cycle and every column to the end (6.7 → 5.6 ms per point).
 The orifice root is linearised for pressure ratios within 0.1 % of 1 (see `orifice_mass_flow`).
 """
 
@@ -153,45 +153,31 @@ def inter_ring_pressures(blowby: BlowBy, pack: PistonPack, p_cyl, omega, grid: C
     scale = p.max(axis=0)
     p_cc = blowby.crankcase_pressure
     x = np.vstack([p_cc + 0.2 * (p.mean(axis=0) - p_cc), p_cc + 0.05 * (p.mean(axis=0) - p_cc)])  # (2, z)
-    delta = 1e-5 * scale
-    zero = np.zeros(z)
-    cycles = 0
-    jac = step = last = None   # jac (z, 2, 2): dΦ/dx − I, finite differences in the first cycle, then Broyden
+    # jac (z, 2, 2) ≈ dΦ/dx − I of the cycle map Φ: −I to start (the start pressures are forgotten within a
+    # cycle, |dΦ/dx| ≤ 0.2 on the reference map, so the first step is Φ(x)), then Broyden's updates
+    jac = np.tile(-np.eye(2), (z, 1, 1))
     todo = np.arange(z)        # columns not yet periodic: only they are integrated again
-    residual = np.zeros((2, z))
+    residual, step = np.zeros((2, z)), None
     traces, masses = [np.empty((n, z)) for _ in range(3)], np.empty((3, z))
+    cycles = 0
     for _ in range(max_iterations):
-        k = todo.size
-        if jac is None:
-            starts = np.hstack([x, x + np.vstack([delta, zero]), x + np.vstack([zero, delta])])   # (2, 3z)
-            end, cycle_traces, cycle_masses = _cycle(blowby, pack, np.tile(p, 3), np.tile(w, 3), grid, starts,
-                                                     record=True)
-        else:
-            end, cycle_traces, cycle_masses = _cycle(blowby, pack, p[:, todo], w[todo], grid, x[:, todo],
-                                                     record=True)
+        end, cycle_traces, masses[:, todo] = _cycle(blowby, pack, p[:, todo], w[todo], grid, x[:, todo], record=True)
         cycles += 1
         for whole, part in zip(traces, cycle_traces, strict=True):
-            whole[:, todo] = part[:, :k]
-        masses[:, todo] = cycle_masses[:, :k]
-        residual[:, todo] = end[:, :k] - x[:, todo]
-        periodic = (np.abs(residual[:, todo]) < tol * scale[todo]).all(axis=0)
-        if jac is None:
-            jac = np.stack([end[:, z:2 * z] - end[:, :z], end[:, 2 * z:] - end[:, :z]], axis=1) / delta
-            jac = np.moveaxis(jac, -1, 0) - np.eye(2)
-        else:   # Broyden's update per column: J += (Δr − J Δx) Δxᵀ / (Δxᵀ Δx) (Dennis & Schnabel 1996, §8.1)
-            dx, dr = step[:, todo].T, (residual[:, todo] - last[:, todo]).T                    # (k, 2)
+            whole[:, todo] = part
+        last, residual[:, todo] = residual[:, todo], end - x[:, todo]
+        if step is not None:   # Broyden per column: J += (Δr − J Δx) Δxᵀ / (Δxᵀ Δx) (Dennis & Schnabel 1996, §8.1)
+            dx, dr = step.T, (residual[:, todo] - last).T                                      # (k, 2)
             size = np.sum(dx * dx, axis=1)
             moved = size > (1e-12 * scale[todo]) ** 2
             change = (dr - np.einsum("zij,zj->zi", jac[todo], dx)) / np.where(moved, size, 1.0)[:, None]
             jac[todo] += np.where(moved[:, None, None], change[:, :, None] * dx[:, None, :], 0.0)
-        todo = todo[~periodic]
+        todo = todo[~(np.abs(residual[:, todo]) < tol * scale[todo]).all(axis=0)]
         if todo.size == 0:
             break
         r = residual[:, todo]
-        new = np.clip(x[:, todo] + (-np.linalg.solve(jac[todo], r.T[..., None])[..., 0].T), 0.5 * p_cc, scale[todo])
-        step, last = np.zeros((2, z)), residual.copy()
-        step[:, todo] = new - x[:, todo]
-        x[:, todo] = new
+        new = np.clip(x[:, todo] - np.linalg.solve(jac[todo], r.T[..., None])[..., 0].T, 0.5 * p_cc, scale[todo])
+        step, x[:, todo] = new - x[:, todo], new
     else:
         raise SolverError(f"blow-by shooting did not reach a periodic state in {max_iterations} iterations "
                           f"(residual {np.abs(residual).max():.3g} Pa)", status="max_iterations")

@@ -106,7 +106,7 @@ def point_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame, option
     for i, pid in enumerate(ids):   # a loop over points (files), never over crank angles
         if pid in missing:
             p_cyl[i] = synthetic["p_cyl"][missing.index(pid)]
-            own = np.column_stack([grid.delay(p_cyl[i][:, k], -firing[k]) for k in range(geom.cylinders)])
+            own = grid.own_frame(p_cyl[i], firing)
             rows.append({"point_id": pid, "trace": "synthetic (engine.pressure generator)",
                          "cylinders": f"synthetic, phase-shifted by firing order {order}", "layout": "-",
                          "cycles": 1, **_summary(own, geom, float(np.mean(imep(geom, grid.alpha, own)))),
@@ -129,7 +129,7 @@ def point_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame, option
             own = ens.traces[:, np.argsort(ens.channels)]
             cylinders = f"per cylinder ({geom.cylinders} channels)"
             names = [f"point {pid}, cylinder {k + 1}" for k in range(geom.cylinders)]
-        p_cyl[i] = np.column_stack([grid.delay(own[:, k], firing[k]) for k in range(geom.cylinders)])
+        p_cyl[i] = grid.own_frame(own, firing, inverse=True)
         notes = [w for k, name in enumerate(names) for w in check_trace(geom, own[:, k], name, intake)]
         rows.append({"point_id": pid, "trace": files[pid].name, "cylinders": cylinders, "layout": rec.layout,
                      "cycles": ens.cycles, **_summary(own, geom, float(np.mean(ens.imep_cycles))),

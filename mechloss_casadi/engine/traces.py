@@ -37,8 +37,7 @@ def synthetic_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame) ->
                                                             points["p_rail"], strict=True)):
         rail = float(p_rail) if spec.fuel_pump.has_rail else None   # no rail: no rail-pressure effect on the burn
         one = synthetic_trace(geom, grid.alpha, float(speed), float(fuel), float(p_boost), spec.combustion, rail)
-        for k, angle in enumerate(tdc):
-            p[i, :, k] = grid.delay(one, angle)
+        p[i] = grid.own_frame(np.tile(one[:, None], (1, geom.cylinders)), tdc, inverse=True)
     return {"p_cyl": p}
 
 
@@ -79,16 +78,24 @@ def clear_interring_cache() -> None:
 
 
 def _solve_interring(spec: EngineSpec, grid: CycleGrid, p_cyl: np.ndarray, speeds) -> dict[str, np.ndarray]:
+    """Inter-ring traces of engine-frame p_cyl (points, n, z): one shooting column per distinct trace in its
+    cylinder's own frame and speed. The labyrinth is shift-invariant on the grid (RK4 at the grid step, p_cyl
+    linear between samples), so cylinders whose own-frame traces are equal — every cylinder of a synthetic
+    trace — share one solution, shifted back to each cylinder's frame."""
     m, n, z = p_cyl.shape
-    columns = np.moveaxis(p_cyl, 0, 1).reshape(n, m * z)
-    omega = np.repeat(np.asarray(speeds, dtype=float), z)
-    result = inter_ring_pressures(spec.blowby, spec.piston, columns, omega, grid)
-    def back(columns_trace):
-        return np.moveaxis(np.asarray(columns_trace).reshape(n, m, z), 1, 0)
+    angles = spec.geometry.firing_angles
+    own = np.moveaxis(grid.own_frame(p_cyl, angles), 0, 1).reshape(n, m * z)
+    keys = np.vstack([own, np.repeat(np.asarray(speeds, dtype=float), z)])
+    distinct, index = np.unique(keys, axis=1, return_inverse=True)
+    result = inter_ring_pressures(spec.blowby, spec.piston, distinct[:n], distinct[n], grid)
+
+    def back(columns):
+        return grid.own_frame(np.moveaxis(np.asarray(columns)[:, index.ravel()].reshape(n, m, z), 1, 0), angles,
+                              inverse=True)
 
     bb = spec.blowby
     rho_cc = bb.crankcase_pressure / (R_GAS * bb.crankcase_temperature)
-    blowby = np.asarray(result.mass_flow).reshape(m, z).sum(axis=1) / rho_cc
+    blowby = np.asarray(result.mass_flow)[index.ravel()].reshape(m, z).sum(axis=1) / rho_cc
     return {"p_v2": back(result.p_v2), "p_v3": back(result.p_v3), "blowby": blowby}
 
 
