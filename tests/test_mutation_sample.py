@@ -39,7 +39,7 @@ MUTATIONS: list[tuple[str, str, str, str]] = [
     ("engine/traces.py", "fuel_per_cycle = points[\"fuel\"].to_numpy() / (geom.cylinders * cycles_per_s)",
      "fuel_per_cycle = points[\"fuel\"].to_numpy() / (geom.cylinders * cycles_per_s * 2.0)",
      f"{TR}::test_fuel_per_cycle_through_indicated_work"),
-    ("engine/traces.py", "p[i, :, k] = grid.delay(one, angle)", "p[i, :, k] = grid.delay(one, -angle)",
+    ("engine/traces.py", "(1, geom.cylinders)), tdc, inverse=True)", "(1, geom.cylinders)), tdc, inverse=False)",
      f"{TR}::test_each_cylinder_is_cylinder_1_shifted_by_its_firing_angle"),
     ("engine/traces.py", "reshape(m, z).sum(axis=1) / rho_cc", "reshape(m, z).mean(axis=1) / rho_cc",
      f"{TR}::test_multi_point_blowby_equals_one_call_per_point_and_cylinder"),

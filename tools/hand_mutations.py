@@ -86,10 +86,9 @@ FIRST: list[tuple[str, str, str, list[str]]] = [
     ("calibration.py", "raw[:, 0] * speed, raw[:, 1], raw[:, 2]]",
      "raw[:, 0] * speed / (2 * np.pi), raw[:, 1], raw[:, 2]]", CALIB),
     # model
-    ("model.py", "k_pis = k[\"k1_pis\"] + k[\"k2_pis\"] * point[\"speed\"]",
-     "k_pis = k[\"k1_pis\"] * k[\"k2_pis\"] * point[\"speed\"]", MODEL),
-    ("model.py", "cycles_per_s = point[\"speed\"] / (2.0 * math.pi) * 2.0 / geom.strokes",
-     "cycles_per_s = point[\"speed\"] / (2.0 * math.pi) / geom.strokes", MODEL),
+    ("model.py", "return [k[\"k1_pis\"] + k[\"k2_pis\"] * speed,",
+     "return [k[\"k1_pis\"] * k[\"k2_pis\"] * speed,", MODEL),
+    ("cycle.py", "return speed / (2.0 * math.pi) * 2.0 / strokes", "return speed / (2.0 * math.pi) / strokes", MODEL),
 ]
 
 #: second, fresh set (issue 17 "checked by", third round): none of them in the first set, the issue or the CI sample
@@ -116,7 +115,8 @@ SECOND: list[tuple[str, str, str, list[str]]] = [
     ("engine/kinematics.py", "rod_angular_velocity=omega * terms[\"dphi\"]", "rod_angular_velocity=terms[\"dphi\"]",
      ENGINE),
     ("engine/dynamics.py", "    side = piston * t[\"tan_phi\"]\n", "    side = piston * t[\"sec_phi\"]\n", ENGINE),
-    ("engine/dynamics.py", "split[idx, idx] = split[idx, idx + 1] = 0.5", "split[idx, idx] = split[idx, idx + 1] = 1.0",
+    ("engine/dynamics.py", "split[idx, throws] = split[idx, throws + 1] = 0.5",
+     "split[idx, throws] = split[idx, throws + 1] = 1.0",
      ENGINE),
     ("engine/blowby.py", "r_crit = (2.0 / (gamma + 1.0)) ** (gamma / (gamma - 1.0))",
      "r_crit = (2.0 / (gamma + 1.0)) ** (gamma / (gamma + 1.0))", ENGINE),
@@ -131,7 +131,8 @@ SECOND: list[tuple[str, str, str, list[str]]] = [
     ("engine/pressure.py", "np.cumsum(n_mid * np.diff(lnV))", "np.cumsum((n_mid - 1.0) * np.diff(lnV))", ENGINE),
     ("engine/traces.py", "boost = boost_for_load(spec.full_load, points[\"speed\"].to_numpy(),",
      "boost = boost_for_load(spec.full_load, points[\"speed\"].to_numpy() * 30 / math.pi,", ENGINE),
-    ("engine/traces.py", "columns = np.moveaxis(p_cyl, 0, 1).reshape(n, m * z)", "columns = p_cyl.reshape(n, m * z)",
+    ("engine/traces.py", "own = np.moveaxis(grid.own_frame(p_cyl, angles), 0, 1).reshape(n, m * z)",
+     "own = grid.own_frame(p_cyl, angles).reshape(n, m * z)",
      ENGINE),
     ("engine/traces.py", "rail = float(p_rail) if spec.fuel_pump.has_rail else None", "rail = None", ENGINE),
     # model assembly
