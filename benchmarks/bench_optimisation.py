@@ -79,9 +79,10 @@ def cases() -> list[Case]:
         return np.array([res.fun * full.f_scale])
 
     whole_map = LossOptimiser(model, reference_map(spec))
+    map_compiled = LossOptimiser(model, reference_map(spec), compiled=True)   # the one-point case's library
 
-    def map_solve(hessian, joint=False):
-        return lambda: np.array([whole_map.solve(hessian=hessian, joint=joint).objective])
+    def map_solve(hessian, joint=False, opt=whole_map):
+        return lambda: np.array([opt.solve(hessian=hessian, joint=joint).objective])
 
     return [Case("nlp_oil_1pt_180", "minimise N_fr + N_a over T_oil at n2500_l25 (180 samples, 3 aggregated "
                  "film/λ rows)", solve("limited-memory"), {"exact Hessian": solve("exact")},
@@ -107,6 +108,8 @@ def cases() -> list[Case]:
             Case("nlp_map_28pts_180", "minimise the weighted map loss over T_oil, p_rail, coolant flow at each of "
                  "the 28 reference points (180 samples, 84 variables)", map_solve("limited-memory", joint=True),
                  {"point by point (separable), limited-memory Hessian (default)": map_solve("limited-memory"),
+                  "point by point (separable), limited-memory Hessian, compiled sweep": map_solve(
+                      "limited-memory", opt=map_compiled),
                   "point by point (separable), exact Hessian": map_solve("exact")},
                  baseline_name="one joint NLP, limited-memory Hessian", rtol=1e-4,
                  notes=["the absolute time of each row is the figure of issue 15 (target: ≤ 10 s)"])]
