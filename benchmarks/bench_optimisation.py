@@ -2,9 +2,11 @@
 
 ``cases()`` (for ``benchmarks/run.py``): one point, oil temperature only, 180 samples — baseline the
 limited-memory solve, candidate the exact-Hessian solve, same start, results compared on the optimal loss;
-one point with all three variables against scipy SLSQP + finite differences; the 28-point reference map
-(84 variables, aggregated film/λ rows) as one joint NLP against the point-by-point solve of the separable map,
-each Hessian (run it with ``--repeat 1``: one solve takes seconds).
+one point with all three variables against scipy SLSQP + finite differences (of the NLP value in CasADi's VM;
+rows with it memoised and compiled), Ipopt with the sweep in the VM or compiled (`LossOptimiser(compiled=True)`:
+the first run builds the library, ≈ 11-25 s); the 28-point reference map (84 variables, aggregated film/λ rows)
+as one joint NLP against the point-by-point solve of the separable map, each Hessian and the compiled sweep
+(run it with ``--repeat 1``: one solve takes seconds).
 
 ``python benchmarks/bench_optimisation.py [--samples N]`` solves every optimise/joint problem file of
 ``problems/`` once with each Hessian in the same run and prints solve time and iterations (an NLP solve
