@@ -13,7 +13,7 @@ from mechloss_casadi.engine.factors import CalibrationFactors
 from mechloss_casadi.engine.spec import load_engine
 from mechloss_casadi.errors import DataError, SolverError, SpecError
 from mechloss_casadi.model import COMPONENTS, EngineLossModel, ModelOptions
-from mechloss_casadi.optimisation import CalibrationBlock, JointProblem, LossOptimiser, OptimisationLimits
+from mechloss_casadi.optimisation import CalibrationBlock, IpoptSolver, JointProblem, LossOptimiser, OptimisationLimits
 from mechloss_casadi.points import reference_map
 
 
@@ -125,6 +125,28 @@ def test_nlp_jacobian_equals_central_differences(full):
     assert np.allclose(exact, central, rtol=1e-6, atol=1e-8 * np.abs(exact).max())
     assert np.all(exact[1:4, 1:] == 0.0) and exact[4, 1] == 0.0 and exact[5, 2] == 0.0
     assert np.all(exact[0] != 0.0) and np.all(exact[1:4, 0] != 0.0)
+
+
+def test_one_sweep_solver_gives_the_jacobian_at_the_point_asked(full):
+    """The limited-memory solver takes the rows and their Jacobian from one kept sweep: Ipopt's Jacobian
+    Function answers at the x it is given (central differences of its rows there), also right after the rows
+    were asked at another x, and the rows are those of the NLP."""
+    opt, res = full
+    nlp = opt.nlp(opt.model.spec.calibration.vector())
+    solver = IpoptSolver(nlp)
+    rows, jac = solver.nlpsol.get_function("nlp_g"), solver.nlpsol.get_function("nlp_jac_g")
+    direct = ca.Function("direct", [nlp["x"]], [nlp["g"], nlp["f"]])
+    t = 0.9                                                     # the epigraph variable: row f − t
+    for x in (res.x + np.array([0.31, 0.05, -0.04]), res.x + np.array([-0.2, -0.1, 0.1])):
+        y = np.r_[x, t]
+        rows(np.r_[res.x, t], [])                               # the kept sweep is at another x
+        g, exact = (np.asarray(ca.densify(v)) for v in jac(y, []))
+        g_ref, f_ref = (np.asarray(v).ravel() for v in direct(x))
+        assert np.allclose(g.ravel(), np.r_[g_ref, f_ref - t], rtol=1e-14, atol=0)
+        h = 1e-5
+        central = np.column_stack([(np.asarray(rows(y + h * e, [])) - np.asarray(rows(y - h * e, []))).ravel() / (2 * h)
+                                   for e in np.eye(4)])
+        assert np.allclose(exact, central, rtol=1e-6, atol=1e-8 * np.abs(exact).max())
 
 
 def test_multiplier_of_active_temperature_limit(model, point, oil_result):
