@@ -460,7 +460,7 @@ def _solve_trf(problem: _Problem, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarr
                           f"{sol.nfev} sweeps: {why}",
                           status=f"trf_status_{sol.status}" if sol.status <= 0 else "trf_not_stationary",
                           stats={"message": sol.message, "nfev": sol.nfev, "njev": sol.njev, "optimality": first})
-    return {"x": sol.x, "r": sol.fun, "J_x": sol.jac, "wall": wall, "status": sol.message,
+    return {"x": sol.x, "r": sol.fun, "J_x": sol.jac, "wall": wall, "status": sol.message.rstrip("."),
             "iterations": int(sol.nfev), "solver": "scipy trf"}
 
 
