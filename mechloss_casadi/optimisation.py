@@ -537,17 +537,16 @@ class LossOptimiser:
 
     # ------------------------------------------------------------------------------ solve
     def nlp(self, factors) -> dict:
-        """The NLP dict (x scaled, f scaled, g) at numeric or symbolic ``factors`` (7)."""
-        objective, g = self.function(self._x, factors)
+        """The NLP dict (x scaled, f scaled, g) at numeric or symbolic ``factors`` (7), the graph of `function`
+        inlined (`_symbolic_model`)."""
+        objective, g = self.function.call([self._x, factors], True, False)
         return {"x": self._x, "f": objective / self.f_scale, "g": g}
 
     def _solver(self, hessian: str, ipopt: dict | None) -> IpoptSolver:
         """The NLP with the factors as parameter p, built once per Hessian choice and Ipopt options."""
         key = (hessian, repr(sorted((ipopt or {}).items())))
         if key not in self._solvers:
-            objective, g = self.function(self._x, self._k)
-            nlp = {"x": self._x, "p": self._k, "f": objective / self.f_scale, "g": g}
-            self._solvers[key] = IpoptSolver(nlp, hessian, ipopt)
+            self._solvers[key] = IpoptSolver({**self.nlp(self._k), "p": self._k}, hessian, ipopt)
         return self._solvers[key]
 
     @property
@@ -851,8 +850,8 @@ class IpoptSolver:
         if hessian == "exact":              # second derivatives through the graph: Ipopt's Functions of (x, p)
             self._sweep, self._value = None, ca.Function("nlp_rows", [x, p], [fg])
         else:                               # first derivatives only: the one sweep, p bound per solve
-            sweep = ca.Function("nlp_sweep", [x, p], [fg, ca.jacobian(fg, x)])
-            self._sweep = _OneSweep(compiled_mod.fast_function(sweep, compiled, compiled_mod.FLAGS))
+            sweep, start = _warm_started(x, p, fg)
+            self._sweep = _OneSweep(compiled_mod.fast_function(sweep, compiled, compiled_mod.FLAGS), start)
             x, p = ca.MX.sym("x", x.numel()), ca.MX.sym("p", 0, 1)
             fg = self._sweep(x)
         t = ca.MX.sym("t")
@@ -876,24 +875,54 @@ class IpoptSolver:
         return self.nlpsol.stats()
 
 
-class _OneSweep(ca.Callback):
-    """x → [f; g] of an NLP from ``sweep`` (x, p) → ([f; g], ∂[f; g]/∂x), one call per point: the answer at the
-    last x is kept, so the Jacobian after the rows at an accepted trial point costs no second sweep (one point,
-    180 samples: 1.9 ms per iterate instead of 1.3 + 1.9 ms). ``p`` is fixed per solve (`bind`)."""
+#: Class names of CasADi's rootfinders that `acausal.System` builds ('newton', 'fast_newton').
+_ROOTFINDERS = ("Newton", "FastNewton")
 
-    def __init__(self, sweep: ca.Function):
+
+def _warm_started(x, p, fg) -> tuple[ca.Function, ca.Function]:
+    """The one sweep (x, p, z₀) → ([f; g], ∂[f; g]/∂x, z) of an NLP's rows with every rootfinder of their graph
+    (the model's implicit equations, Ocvirk [T18 Eq. 21] and the oil circuit) started at its part of z₀ instead
+    of its explicit start, z the solutions; and (x, p) → the explicit starts. The solutions and their
+    implicit-function derivatives do not depend on the start (one point, 180 samples: 8 Newton steps from the
+    explicit start, fewer from the last iterate's solution; 1.93 → 1.59 ms per sweep, the same rows to 1e-15)."""
+    rows = ca.Function("nlp_rows", [x, p], [fg])
+    calls = [rows.instruction_MX(i) for i in range(rows.n_instructions()) if rows.instruction_id(i) == ca.OP_CALL]
+    roots = [c for c in calls if c.which_function().class_name() in _ROOTFINDERS]
+    starts = [c.dep(0) for c in roots]
+    z0 = ca.MX.sym("z0", sum(s.numel() for s in starts))
+    parts = ca.vertsplit(z0, np.cumsum([0, *(s.numel() for s in starts)]).tolist()) if roots else []
+    fg, *solutions = ca.graph_substitute([fg, *(c.get_output(0) for c in roots)], starts,
+                                         [ca.reshape(z, s.shape) for z, s in zip(parts, starts, strict=True)])
+    solved = ca.vertcat(*(ca.vec(z) for z in solutions)) if roots else ca.MX(0, 1)
+    explicit = ca.vertcat(*(ca.vec(s) for s in starts)) if roots else ca.MX(0, 1)
+    return (ca.Function("nlp_sweep", [x, p, z0], [fg, ca.jacobian(fg, x), solved]),
+            ca.Function("nlp_start", [x, p], [explicit]))
+
+
+class _OneSweep(ca.Callback):
+    """x → [f; g] of an NLP from ``sweep`` (x, p, z₀) → ([f; g], ∂[f; g]/∂x, z) (`_warm_started`), one call per
+    point: the answer at the last x is kept, so the Jacobian after the rows at an accepted trial point costs no
+    second sweep (one point, 180 samples: 1.9 ms per iterate instead of 1.3 + 1.9 ms), and each sweep's
+    rootfinders start from the last sweep's solutions (the first from ``start``). ``p`` is fixed per solve
+    (`bind`)."""
+
+    def __init__(self, sweep: ca.Function, start: ca.Function):
         ca.Callback.__init__(self)
-        self.sweep, self._p, self._x, self._out, self._jacobian = sweep, ca.DM.zeros(sweep.nnz_in(1)), None, None, None
+        self.sweep, self.start, self._p, self._x, self._out = sweep, start, ca.DM.zeros(sweep.nnz_in(1)), None, None
+        self._z, self._jacobian = None, None
         self.construct("nlp_one_sweep", {"enable_fd": False})
 
     def bind(self, p: np.ndarray) -> None:
-        self._p, self._x = ca.DM(np.asarray(p, float).ravel()), None       # converted once per solve
+        """Parameters of the next solve; its first sweep starts the rootfinders at their explicit start."""
+        self._p, self._x, self._z = ca.DM(np.asarray(p, float).ravel()), None, None    # converted once per solve
 
     def at(self, x) -> tuple[ca.DM, ca.DM]:
         """([f; g], ∂[f; g]/∂x) at x, swept once per x."""
         x = np.asarray(x, float).ravel()
         if self._x is None or not np.array_equal(x, self._x):
-            self._out, self._x = self.sweep(x, self._p), x
+            z = self.start(x, self._p) if self._z is None else self._z
+            *self._out, self._z = self.sweep(x, self._p, z)
+            self._x = x
         return self._out
 
     def get_n_in(self) -> int:

@@ -13,7 +13,14 @@ from mechloss_casadi.engine.factors import CalibrationFactors
 from mechloss_casadi.engine.spec import load_engine
 from mechloss_casadi.errors import DataError, SolverError, SpecError
 from mechloss_casadi.model import COMPONENTS, EngineLossModel, ModelOptions
-from mechloss_casadi.optimisation import CalibrationBlock, IpoptSolver, JointProblem, LossOptimiser, OptimisationLimits
+from mechloss_casadi.optimisation import (
+    CalibrationBlock,
+    IpoptSolver,
+    JointProblem,
+    LossOptimiser,
+    OptimisationLimits,
+    _warm_started,
+)
 from mechloss_casadi.points import reference_map
 
 
@@ -147,6 +154,23 @@ def test_one_sweep_solver_gives_the_jacobian_at_the_point_asked(full):
         central = np.column_stack([(np.asarray(rows(y + h * e, [])) - np.asarray(rows(y - h * e, []))).ravel() / (2 * h)
                                    for e in np.eye(4)])
         assert np.allclose(exact, central, rtol=1e-6, atol=1e-8 * np.abs(exact).max())
+
+
+def test_warm_started_sweep_gives_the_rows_of_a_cold_start(full):
+    """The one sweep starts the model's rootfinder (Ocvirk's eccentricity at 180 samples × 9 bearings and the
+    oil circuit) from the last solution instead of its explicit start: 3 K away from that solution the rows and
+    their Jacobian are those of the explicit start, and the solution returned is the rootfinder's."""
+    opt, res = full
+    nlp = opt.nlp(opt.model.spec.calibration.vector())
+    sweep, start = _warm_started(nlp["x"], ca.MX.sym("p", 0, 1), ca.vertcat(nlp["f"], nlp["g"]))
+    assert sweep.size1_out(2) >= 180 * 9
+    x0, x1 = res.x, res.x + np.array([0.3, 0.05, -0.04])
+    _, _, z0 = sweep(x0, [], start(x0, []))
+    warm, cold = sweep(x1, [], z0), sweep(x1, [], start(x1, []))
+    for a, b in zip(warm, cold, strict=True):
+        a, b = np.asarray(ca.densify(a)), np.asarray(ca.densify(b))
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-13 * np.abs(b).max())
+    assert np.abs(np.asarray(z0) - np.asarray(warm[2])).max() > 1e-6      # the solution moved with T_oil
 
 
 def test_multiplier_of_active_temperature_limit(model, point, oil_result):
