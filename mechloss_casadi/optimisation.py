@@ -23,9 +23,9 @@ T_oil → viscosity of every component, p_rail → fuel pump [T18 Eqs. 60–64],
 (`EngineLossModel.with_variable_coolant_drive`: the same pump on the same circuit, its flow the decision
 variable instead of its own V̇ = k₂n [T18 Eq. 50]); an electric pump takes the flow as it is.
 
-Ipopt solves every problem with exact derivatives through the symbolic model (or a limited-memory Hessian
-for comparison); variables are scaled to order one (temperature with an offset), constraints are ratios to
-their limits. Ipopt's status is always checked: a failure raises `SolverError` naming the violated limits.
+Ipopt solves every problem with exact first derivatives through the symbolic model and a limited-memory
+Hessian (the exact one on request); variables are scaled to order one (temperature with an offset), constraints
+are ratios to their limits. Ipopt's status is always checked: a failure raises `SolverError` naming the violated limits.
 
 Joint NLP (docs/design.md §5): the calibration misfit of [T18 Eq. 65] is a quadratic in the free factors
 (the raw component powers at the bench points do not depend on them), so the ε-constraint
@@ -903,8 +903,8 @@ class _OneSweep(ca.Callback):
     """x → [f; g] of an NLP from ``sweep`` (x, p, z₀) → ([f; g], ∂[f; g]/∂x, z) (`_warm_started`), one call per
     point: the answer at the last x is kept, so the Jacobian after the rows at an accepted trial point costs no
     second sweep (one point, 180 samples: 1.9 ms per iterate instead of 1.3 + 1.9 ms), and each sweep's
-    rootfinders start from the last sweep's solutions (the first from ``start``). ``p`` is fixed per solve
-    (`bind`)."""
+    rootfinders start from the last sweep's finite solutions (the first, and any after a non-finite one, from
+    ``start``). ``p`` is fixed per solve (`bind`)."""
 
     def __init__(self, sweep: ca.Function, start: ca.Function):
         ca.Callback.__init__(self)
@@ -921,8 +921,9 @@ class _OneSweep(ca.Callback):
         x = np.asarray(x, float).ravel()
         if self._x is None or not np.array_equal(x, self._x):
             z = self.start(x, self._p) if self._z is None else self._z
-            *self._out, self._z = self.sweep(x, self._p, z)
-            self._x = x
+            *self._out, z = self.sweep(x, self._p, z)
+            # a failed solve (NaN at an absurd trial point) must not become the start of every later sweep
+            self._x, self._z = x, (z if np.all(np.isfinite(np.asarray(z))) else None)
         return self._out
 
     def get_n_in(self) -> int:

@@ -19,6 +19,7 @@ from mechloss_casadi.optimisation import (
     JointProblem,
     LossOptimiser,
     OptimisationLimits,
+    _OneSweep,
     _warm_started,
 )
 from mechloss_casadi.points import reference_map
@@ -171,6 +172,20 @@ def test_warm_started_sweep_gives_the_rows_of_a_cold_start(full):
         a, b = np.asarray(ca.densify(a)), np.asarray(ca.densify(b))
         assert np.allclose(a, b, rtol=1e-12, atol=1e-13 * np.abs(b).max())
     assert np.abs(np.asarray(z0) - np.asarray(warm[2])).max() > 1e-6      # the solution moved with T_oil
+
+
+def test_a_failed_rootfinder_solve_is_not_the_next_start():
+    """A sweep whose rootfinder fails (z² = x at x < 0: NaN) does not start the next one: at x = 4 the rows are
+    those of a start from the explicit guess, z = 2."""
+    z, x = ca.MX.sym("z"), ca.MX.sym("x")
+    root = ca.rootfinder("root", "fast_newton", ca.Function("r", [z, x], [z ** 2 - x]), {"error_on_fail": False})
+    solved = root(1.0 + 0.0 * x, x)
+    sweep, start = _warm_started(x, ca.MX.sym("p", 0, 1), ca.vertcat(solved, 3.0 * solved))
+    rows = _OneSweep(sweep, start)
+    rows.bind(np.zeros(0))
+    assert np.all(np.isnan(np.asarray(rows.at([-1.0])[0])))
+    assert np.allclose(np.asarray(rows.at([4.0])[0]).ravel(), [2.0, 6.0], rtol=1e-12)
+    assert np.allclose(np.asarray(rows.at([4.41])[1]).ravel(), [1 / 4.2, 3 / 4.2], rtol=1e-10)   # dz/dx = 1/(2z)
 
 
 def test_multiplier_of_active_temperature_limit(model, point, oil_result):
