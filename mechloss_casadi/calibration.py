@@ -49,6 +49,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
+from . import ipopt_calls
 from .bench import BenchData, distinct_points, validate_for_calibration
 from .channels import MODEL_INPUTS
 from .components.coolant_pump import CoolantPump
@@ -335,6 +336,9 @@ class _OncePerPoint(ca.Callback):
         return self._f.sparsity_out(i)
 
     def eval(self, arg: list) -> list:
+        return ipopt_calls.guarded(lambda: self._once(arg), [self._f.sparsity_out(i) for i in range(2)])
+
+    def _once(self, arg: list) -> list:
         key = b"".join(np.asarray(a, float).tobytes() for a in arg)
         if key != self._key:
             self._key, self._out = key, self._f(*arg)
@@ -387,10 +391,11 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
         t0 = time.perf_counter()
         try:
             sol = solver(x0=x0, p=data, lbx=lbx, ubx=ubx, lbg=0.0, ubg=np.inf)
+            ipopt_calls.raise_kept()     # a signal inside the callback stops the fit here
         except RuntimeError as exc:
             raise SolverError(f"Ipopt failed on the calibration NLP ({exc})", status="casadi_error") from None
         wall += time.perf_counter() - t0
-        st = solver.stats()
+        st = ipopt_calls.stats(solver)
         iterations += int(st["iter_count"])
         if st["success"]:
             break

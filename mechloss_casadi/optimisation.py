@@ -45,7 +45,7 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from . import backend
+from . import backend, ipopt_calls
 from . import compiled as compiled_mod
 from .channels import file_range
 from .components.auxiliaries import AUXILIARIES
@@ -868,11 +868,12 @@ class IpoptSolver:
             t0, p = float(self._sweep.at(x0)[0][0]), np.zeros(0)
         sol = self.nlpsol(x0=np.r_[x0, t0], lbx=np.r_[lbx, -np.inf], ubx=np.r_[ubx, np.inf], lbg=np.r_[lbg, 0.0],
                           ubg=np.r_[ubg, 0.0], p=p)
+        ipopt_calls.raise_kept()         # a signal inside the one-sweep callbacks stops the solve here
         out = {k: np.asarray(sol[k]).ravel()[:-1] for k in ("x", "g", "lam_g", "lam_x")}
         return {**out, "f": float(sol["f"])}
 
     def stats(self) -> dict:
-        return self.nlpsol.stats()
+        return ipopt_calls.stats(self.nlpsol)
 
 
 #: Class names of CasADi's rootfinders that `acausal.System` builds ('newton', 'fast_newton').
@@ -939,7 +940,7 @@ class _OneSweep(ca.Callback):
         return self.sweep.sparsity_out(0)
 
     def eval(self, args):
-        return [self.at(args[0])[0]]
+        return ipopt_calls.guarded(lambda: [self.at(args[0])[0]], [self.sweep.sparsity_out(0)])
 
     def has_jacobian(self) -> bool:
         return True
@@ -970,7 +971,7 @@ class _SweepJacobian(ca.Callback):
         return self.rows.sweep.sparsity_out(1)
 
     def eval(self, args):
-        return [self.rows.at(args[0])[1]]
+        return ipopt_calls.guarded(lambda: [self.rows.at(args[0])[1]], [self.rows.sweep.sparsity_out(1)])
 
 
 def run_ipopt(solver: IpoptSolver, x0, lbx, ubx, lbg, ubg, p=None):

@@ -157,6 +157,29 @@ def test_one_sweep_solver_gives_the_jacobian_at_the_point_asked(full):
         assert np.allclose(exact, central, rtol=1e-6, atol=1e-8 * np.abs(exact).max())
 
 
+def test_a_signal_inside_the_one_sweep_callback_stops_the_solve(full, monkeypatch, capfd):
+    """SIGINT/SIGTERM's exception raised while Ipopt runs the one-sweep callback ends the solve with that
+    exception (CasADi would print it and hand Ipopt a failed evaluation, which it steps around); the next
+    solve is unaffected."""
+    from mechloss_casadi import optimisation
+
+    opt, res = full
+    calls, original = [], optimisation._OneSweep.at
+
+    def at(self, x):
+        calls.append(1)
+        if len(calls) == 4:
+            raise KeyboardInterrupt
+        return original(self, x)
+
+    monkeypatch.setattr(optimisation._OneSweep, "at", at)
+    with pytest.raises(KeyboardInterrupt):
+        opt.solve()
+    assert "Traceback" not in capfd.readouterr().err
+    monkeypatch.undo()
+    assert opt.solve().objective == pytest.approx(res.objective, rel=1e-9)
+
+
 def test_warm_started_sweep_gives_the_rows_of_a_cold_start(full):
     """The one sweep starts the model's rootfinder (Ocvirk's eccentricity at 180 samples × 9 bearings and the
     oil circuit) from the last solution instead of its explicit start: 3 K away from that solution the rows and
