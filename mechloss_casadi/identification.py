@@ -150,8 +150,7 @@ class FreeSet:
     def scale(self) -> np.ndarray:
         """Scale of each key for the scaled variables x = θ/scale: |θ₀|, or a tenth of the search range
         where θ₀ = 0."""
-        span = np.where(np.isfinite(self.upper - self.lower), self.upper - self.lower, 1.0)
-        return np.where(self.theta0 != 0.0, np.abs(self.theta0), 0.1 * span)
+        return parameters.variable_scale(self.theta0, self.lower, self.upper)
 
 
 def free_set(spec: EngineSpec, free: Sequence[str]) -> FreeSet:

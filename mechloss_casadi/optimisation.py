@@ -45,7 +45,7 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from . import backend, ipopt_calls
+from . import backend, ipopt_calls, parameters
 from . import compiled as compiled_mod
 from .channels import file_range
 from .components.auxiliaries import AUXILIARIES
@@ -353,9 +353,8 @@ class LossOptimiser:
             raise SpecError(f"decision variables {list(self.free)} / shared {list(self.shared)}: {bad} not allowed;"
                             f" free ⊆ {list(VARIABLES)}, shared ⊆ free, at least one free or a design parameter")
         self.design, self._design_index, self.design_range = _design_variables(model, design, design_bounds or {})
-        nominal = model.params_nominal[self._design_index]
-        span = self.design_range[:, 1] - self.design_range[:, 0]
-        self.design_scale = np.where(nominal != 0.0, np.abs(nominal), 0.1 * span)   # x = θ/|θ₀|
+        self.design_scale = parameters.variable_scale(model.params_nominal[self._design_index],
+                                                      *self.design_range.T)          # x = θ/scale
         m = len(self.points)
         self.weights = np.ones(m) if weights is None else backend.finite(weights, "weights").reshape(-1)
         if self.weights.shape != (m,) or np.any(self.weights < 0) or not self.weights.sum() > 0:
@@ -807,7 +806,7 @@ def _design_variables(model: EngineLossModel, keys: Sequence[str], bounds: Mappi
     ranges = []
     for p in params:
         lo, hi = bounds.get(p.key, p.search_bounds)
-        allowed = (-math.inf if p.lower is None else p.lower, math.inf if p.upper is None else p.upper)
+        allowed = p.allowed
         if not (allowed[0] <= lo < hi <= allowed[1] and math.isfinite(lo) and math.isfinite(hi)):
             raise SpecError(f"design bounds of {p.key}: [{lo:g}, {hi:g}] (SI) must be finite, increasing and "
                             f"inside the schema's allowed range [{allowed[0]:g}, {allowed[1]:g}] (SI)")

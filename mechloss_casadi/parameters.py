@@ -17,6 +17,7 @@ import tomllib
 from dataclasses import dataclass, replace
 
 import casadi as ca
+import numpy as np
 import pandas as pd
 
 from .errors import SpecError
@@ -66,6 +67,13 @@ TRACE_SHAPING: frozenset[str] = frozenset({"geometry.bore_mm", "geometry.stroke_
                                            "geometry.pin_offset_mm"})
 
 
+def variable_scale(nominal, lower, upper) -> np.ndarray:
+    """Scale of each parameter for scaled variables x = θ/scale [SI]: |θ₀|, or a tenth of its range [lower,
+    upper] where θ₀ = 0 (of 1 where the range is open)."""
+    nominal, span = np.asarray(nominal, float), np.asarray(upper, float) - np.asarray(lower, float)
+    return np.where(nominal != 0.0, np.abs(nominal), 0.1 * np.where(np.isfinite(span), span, 1.0))
+
+
 @dataclass(frozen=True)
 class Parameter:
     """One leaf of the spec: TOML key path, units, nominal, bounds and whether it can be a symbol."""
@@ -84,9 +92,12 @@ class Parameter:
     @property
     def search_bounds(self) -> tuple[float, float]:
         """SI bounds for fits and optimisation: the plausible range where declared, else the allowed
-        bounds (±inf where open)."""
-        if self.plausible is not None:
-            return self.plausible
+        bounds (`allowed`)."""
+        return self.plausible if self.plausible is not None else self.allowed
+
+    @property
+    def allowed(self) -> tuple[float, float]:
+        """The schema's SI bounds of the key (±inf where open)."""
         return (-math.inf if self.lower is None else self.lower, math.inf if self.upper is None else self.upper)
 
     @property

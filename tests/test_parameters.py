@@ -123,3 +123,12 @@ def test_roller_engine_lists_its_parameters_and_frees_its_pin_radius(two_points)
         .evaluate(points, traces)[OUTPUTS].to_numpy()
     assert np.max(np.abs(got - free.evaluate(points, traces)[OUTPUTS].to_numpy()) / np.abs(want)) > 1e-9
     np.testing.assert_allclose(got, want, rtol=1e-10, atol=0)
+
+
+def test_variable_scale_is_the_nominal_or_a_tenth_of_the_range():
+    import numpy as np
+
+    from mechloss_casadi.parameters import variable_scale
+
+    scale = variable_scale([-2.0, 0.0, 0.0], [-5.0, -1.0, -np.inf], [5.0, 3.0, np.inf])
+    np.testing.assert_array_equal(scale, [2.0, 0.4, 0.1])
