@@ -7,6 +7,7 @@ import pytest
 from scipy.integrate import solve_ivp
 from scipy.optimize import least_squares
 
+from mechloss_casadi import compiled as cm
 from mechloss_casadi.components.piston import PistonPack
 from mechloss_casadi.cycle import CycleGrid
 from mechloss_casadi.engine import blowby as bb
@@ -219,3 +220,31 @@ def test_own_frame_round_trip_numpy_and_casadi():
     symbolic = ca.MX.sym("p", 36, 4)
     own = ca.Function("own", [symbolic], [grid.own_frame(symbolic, angles)])
     np.testing.assert_array_equal(np.asarray(own(engine)), grid.own_frame(engine, angles))
+
+
+def _labyrinth_cycle(monkeypatch, compiled: bool, *args):
+    monkeypatch.setenv(cm.SWITCH_ENV, "1" if compiled else "0")
+    bb._compiled_cycle.cache_clear()
+    try:
+        assert (bb._compiled_cycle(BB, PACK, args[2]) is not None) is compiled
+        return bb._cycle(BB, PACK, *args, record=True)
+    finally:
+        bb._compiled_cycle.cache_clear()
+
+
+def test_compiled_cycle_equals_the_numpy_loop(monkeypatch, tmp_path):
+    """The generated-C cycle (blocks of CYCLE_BLOCK columns, the last one padded) = the numpy RK4 loop."""
+    if cm.compiler() is None:
+        pytest.skip("no C compiler")
+    monkeypatch.setenv(cm.CACHE_ENV, str(tmp_path))
+    grid = CycleGrid(180)
+    k = bb.CYCLE_BLOCK + 7
+    p = np.column_stack([synthetic_cylinder(grid, p_max) for p_max in np.linspace(60e5, 180e5, k)])
+    omega = np.linspace(800.0, 4000.0, k) * math.pi / 30
+    start = np.vstack([np.linspace(1.5e5, 9e5, k), np.linspace(1.1e5, 3e5, k)])
+    (end_n, traces_n, mass_n), (end_c, traces_c, mass_c) = (
+        _labyrinth_cycle(monkeypatch, flag, p, omega, grid, start) for flag in (False, True))
+    np.testing.assert_allclose(end_c, end_n, rtol=1e-12)
+    np.testing.assert_allclose(mass_c, mass_n, rtol=1e-12)
+    for a, b in zip(traces_c, traces_n, strict=True):
+        np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())

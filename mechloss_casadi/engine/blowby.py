@@ -9,7 +9,7 @@ Combustion Engine Fundamentals", App. C, Eqs C.8–C.9), flow area = ring end ga
 
     dp₂/dt = R T/V₂ (ṁ₁ − ṁ₂),   dp₃/dt = R T/V₃ (ṁ₂ − ṁ₃).
 
-This is a numpy pre-processor of a measured or synthetic cylinder-pressure trace: it gives p_v2, p_v3 for
+This is a pre-processor of a measured or synthetic cylinder-pressure trace: it gives p_v2, p_v3 for
 the ring normal forces [T18 Eq. 6] (the paper takes them from "a blow-by model", its ref. [36], which
 it does not state — docs/errata.md #22). The periodic steady state is found by quasi-Newton shooting on the
 start pressures, not by running many cycles until they settle: each iteration integrates one cycle with
@@ -18,22 +18,28 @@ start pressures are nearly forgotten within one cycle, so no finite differences 
 the shooting once it is periodic. 128 map points: 7 cycles, 2 394 column-cycles instead of 4 096 with
 finite differences in the first cycle and every column to the end (6.7 → 5.6 ms per point).
 The orifice root is linearised for pressure ratios within 0.1 % of 1 (see `orifice_mass_flow`).
+The cycle integration runs as generated C (`compiled`, `CYCLE_BLOCK` columns per call, cached on disk) where
+a C compiler is present and ``MECHLOSS_COMPILED`` does not switch it off, else as a numpy loop over the
+crank angles; the two agree to rounding (tests/test_blowby.py).
 """
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 from typing import Any
 
+import casadi as ca
 import numpy as np
 
-from .. import backend
+from .. import backend, compiled
 from ..components.piston import PistonPack
 from ..cycle import CycleGrid
 from ..errors import DataError, SolverError
 from ..schema import Section, param
 from ..units import m3_per_s_to_lpm
+from ..zero_copy import ZeroCopy
 
 #: specific gas constant of the crevice gas [J/(kg K)]: air (8.314/0.02897); lean diesel combustion
 #: products have a molar mass within ~1 % of air's, so R differs by about as much.
@@ -102,19 +108,20 @@ def orifice_mass_flow(p_a, p_b, area, temperature: float, discharge_coefficient:
     ṁ = C_d A p_up/√(R T) · ψ(r), ψ = √(2γ/(γ−1)·(r^(2/γ) − r^((γ+1)/γ))), r = p_down/p_up limited below by
     the critical ratio (2/(γ+1))^(γ/(γ−1)) (choked flow). For 1 − r < ``linear_band`` ψ is continued
     linearly to 0 at r = 1 (removes the infinite slope of the root, so the ODE is Lipschitz; it changes the
-    flow only for pressure differences below 0.1 % of p_up). p [Pa] absolute arrays, area [m²] (broadcasts),
-    T [K] upstream temperature.
+    flow only for pressure differences below 0.1 % of p_up). p [Pa] absolute arrays (numpy or CasADi), area
+    [m²] (broadcasts), T [K] upstream temperature.
     """
-    p_up, p_down = np.maximum(p_a, p_b), np.minimum(p_a, p_b)
+    xp = backend.namespace(p_a, p_b)
+    p_up, p_down = xp.fmax(p_a, p_b), xp.fmin(p_a, p_b)
     r_crit = (2.0 / (gamma + 1.0)) ** (gamma / (gamma - 1.0))
     ratio = p_down / p_up
-    r = np.maximum(np.minimum(ratio, 1.0 - linear_band), r_crit)
+    r = xp.fmax(xp.fmin(ratio, 1.0 - linear_band), r_crit)
     q = r ** (1.0 / gamma)                      # r^(2/γ) − r^((γ+1)/γ) = q (q − r)
-    psi = np.sqrt(2.0 * gamma / (gamma - 1.0) * q * (q - r))
+    psi = xp.sqrt(2.0 * gamma / (gamma - 1.0) * q * (q - r))
     if linear_band > 0:
-        psi = psi * np.minimum((1.0 - ratio) / linear_band, 1.0)
+        psi = psi * xp.fmin((1.0 - ratio) / linear_band, 1.0)
     flow = (discharge_coefficient / math.sqrt(gas_constant * temperature)) * area * p_up * psi
-    return flow * np.sign(np.subtract(p_a, p_b))
+    return flow * xp.sign(p_a - p_b)
 
 
 @dataclass(frozen=True)
@@ -194,6 +201,54 @@ def inter_ring_pressures(blowby: BlowBy, pack: PistonPack, p_cyl, omega, grid: C
         cycles=cycles, periodicity_error=float(np.abs(residual).max()))
 
 
+#: Columns (cylinders × points × shooting directions) of one compiled cycle call; the last block is padded.
+CYCLE_BLOCK = 64
+
+
+def _rate(blowby: BlowBy, pc, y, inv_omega, area):
+    """d/dα of y = (p₂, p₃, M₁, M₂, M₃) (5 rows, one column per trace; numpy or CasADi) with ṁ₁ (cylinder →
+    V₂), ṁ₂ (V₂ → V₃), ṁ₃ (V₃ → crankcase) through the gaps ``area`` (3 rows like y's) [m²]; ``pc`` the cylinder
+    pressure row [Pa], ``inv_omega`` 1/ω [s/rad] row."""
+    xp = backend.namespace(pc, y)
+    up = xp.vstack([pc, y[0:2, :]])
+    down = xp.vstack([y[0:2, :], 0.0 * pc + blowby.crankcase_pressure])
+    m = orifice_mass_flow(up, down, area, blowby.gas_temperature, blowby.discharge_coefficient,
+                          blowby.heat_capacity_ratio)
+    m1, m2, m3 = m[0:1, :], m[1:2, :], m[2:3, :]
+    rows = [R_GAS * blowby.gas_temperature / blowby.volume_2 * (m1 - m2),
+            R_GAS * blowby.gas_temperature / blowby.volume_3 * (m2 - m3), m1, m2, m3]
+    return xp.vstack([row * inv_omega for row in rows])
+
+
+def _rk4_step(blowby: BlowBy, y, pa, pb, inv_omega, area, h: float):
+    """One classical RK4 step of `_rate` over the crank-angle step ``h`` [rad], p_cyl linear from ``pa`` to ``pb``."""
+    pm = 0.5 * (pa + pb)
+    k1 = _rate(blowby, pa, y, inv_omega, area)
+    k2 = _rate(blowby, pm, y + 0.5 * h * k1, inv_omega, area)
+    k3 = _rate(blowby, pm, y + 0.5 * h * k2, inv_omega, area)
+    k4 = _rate(blowby, pb, y + h * k3, inv_omega, area)
+    return y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+
+
+def _gap_columns(blowby: BlowBy, pack: PistonPack, k: int) -> np.ndarray:
+    """The three gap areas [m²] as a (3, k) array, one column per trace."""
+    return backend.tile_columns(np.array(blowby.gap_areas(pack)), k)
+
+
+@functools.lru_cache(maxsize=8)
+def _compiled_cycle(blowby: BlowBy, pack: PistonPack, grid: CycleGrid) -> ZeroCopy | None:
+    """One cycle of `CYCLE_BLOCK` columns as generated C (`compiled`): start (5, K), cylinder pressure at the
+    step starts and ends and 1/ω per step (1, n·K each, step-major) → the states after each step (5, n·K).
+    None where the compiled path is off or no compiler works (the numpy loop runs instead)."""
+    k = CYCLE_BLOCK
+    y, pa, pb, w = ca.MX.sym("y", 5, k), ca.MX.sym("pa", 1, k), ca.MX.sym("pb", 1, k), ca.MX.sym("w", 1, k)
+    area = ca.DM(_gap_columns(blowby, pack, k))
+    step = ca.Function("labyrinth_step", [y, pa, pb, w], [_rk4_step(blowby, y, pa, pb, w, area, grid.step)])
+    cycle = step.mapaccum("labyrinth_cycle", grid.n_samples)
+    fast = compiled.fast_function(cycle, "auto")
+    return ZeroCopy(fast) if fast is not cycle else None
+
+
 def _cycle(blowby: BlowBy, pack: PistonPack, p: np.ndarray, omega: np.ndarray, grid: CycleGrid,
            start: np.ndarray, record: bool = False):
     """One cycle from the start pressures ``start`` (2, k) for the k columns of ``p`` (n, k), classical RK4
@@ -201,42 +256,41 @@ def _cycle(blowby: BlowBy, pack: PistonPack, p: np.ndarray, omega: np.ndarray, g
 
     Returns (end pressures (2, k), [p₂, p₃, ṁ₃] traces on the grid if ``record``, cycle masses (3, k) [kg]).
     """
-    n = p.shape[0]
-    areas = blowby.gap_areas(pack)
-    T, cd, gamma = blowby.gas_temperature, blowby.discharge_coefficient, blowby.heat_capacity_ratio
-    gains = np.array([R_GAS * T / blowby.volume_2, R_GAS * T / blowby.volume_3, 1.0, 1.0, 1.0])[:, None] / omega
-    area = np.array(areas)[:, None]
-    k = p.shape[1]
-    up, down = np.empty((3, k)), np.empty((3, k))
-    down[2] = blowby.crankcase_pressure
-    out = np.empty((5, k))
-
-    def rate(pc, y):
-        """d/dα of (p₂, p₃, M₁, M₂, M₃) with ṁ₁ (cylinder → V₂), ṁ₂ (V₂ → V₃), ṁ₃ (V₃ → crankcase)."""
-        up[0], up[1:] = pc, y[:2]
-        down[:2] = y[:2]
-        m = orifice_mass_flow(up, down, area, T, cd, gamma)
-        out[0], out[1], out[2:] = m[0] - m[1], m[1] - m[2], m
-        return gains * out
-
-    h = grid.step
-    y = np.vstack([start, np.zeros((3, k))])
-    history = np.empty((n, 2, k)) if record else None
-    for i in range(n):  # time stepping of a pre-processor (brief: numpy ODE loop allowed here)
-        if record:
+    n, k = p.shape
+    y0 = np.vstack([start, np.zeros((3, k))])
+    fast = _compiled_cycle(blowby, pack, grid)
+    if fast is None:
+        y, history = y0, np.empty((n, 2, k))
+        inv_omega, area = 1.0 / omega, _gap_columns(blowby, pack, k)
+        for i in range(n):  # time stepping of a pre-processor (numpy ODE loop where no compiler is present)
             history[i] = y[:2]
-        pa, pb = p[i], p[(i + 1) % n]
-        pm = 0.5 * (pa + pb)
-        k1 = rate(pa, y)
-        k2 = rate(pm, y + 0.5 * h * k1)
-        k3 = rate(pm, y + 0.5 * h * k2)
-        k4 = rate(pb, y + h * k3)
-        y = y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
+            y = _rk4_step(blowby, y, p[i][None, :], p[(i + 1) % n][None, :], inv_omega, area, grid.step)
+    else:
+        y, history = _blocks(fast, y0, p, omega)
     traces = None
     if record:
         p2, p3 = history[:, 0], history[:, 1]
-        traces = [p2, p3, orifice_mass_flow(p3, blowby.crankcase_pressure, areas[2], T, cd, gamma)]
+        traces = [p2, p3, orifice_mass_flow(p3, blowby.crankcase_pressure, blowby.gap_areas(pack)[2],
+                                            blowby.gas_temperature, blowby.discharge_coefficient,
+                                            blowby.heat_capacity_ratio)]
     return y[:2], traces, y[2:]
+
+
+def _blocks(fast: ZeroCopy, y0: np.ndarray, p: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The compiled cycle over the columns in blocks of `CYCLE_BLOCK` (the last padded with its first column):
+    (end state (5, k), p₂ and p₃ at each step start (n, 2, k))."""
+    n, k = p.shape
+    end, history = np.empty((5, k)), np.empty((n, 2, k))
+    for lo in range(0, k, CYCLE_BLOCK):
+        cols = np.arange(lo, min(lo + CYCLE_BLOCK, k))
+        take = np.concatenate([cols, np.full(CYCLE_BLOCK - len(cols), cols[0])])
+        pb = p[:, take]
+        states = fast(i0=y0[:, take], i1=pb.reshape(1, -1), i2=np.roll(pb, -1, axis=0).reshape(1, -1),
+                      i3=np.tile(1.0 / omega[take], n)[None, :])["o0"].reshape(5, n, CYCLE_BLOCK)
+        end[:, cols] = states[:, -1, :len(cols)]
+        history[0][:, cols] = y0[:2, cols]
+        history[1:, :, cols] = np.moveaxis(states[:2, :-1, :len(cols)], 0, 1)
+    return end, history
 
 
 def _check_trace(p_cyl, grid: CycleGrid) -> np.ndarray:
