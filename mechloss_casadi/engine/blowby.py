@@ -20,7 +20,8 @@ finite differences in the first cycle and every column to the end (6.7 → 5.6 m
 The orifice root is linearised for pressure ratios within 0.1 % of 1 (see `orifice_mass_flow`).
 The cycle integration runs as generated C (`compiled`, `CYCLE_BLOCK` columns per call, cached on disk) where
 a C compiler is present and ``MECHLOSS_COMPILED`` does not switch it off, else as a numpy loop over the
-crank angles; the two agree to rounding (tests/test_blowby.py).
+crank angles; the two agree to rounding (tests/test_blowby.py). 128 map points (one column each, `engine.traces`):
+numpy 3.7 ms per point, generated C 1.1 ms (the library builds in about a second).
 """
 
 from __future__ import annotations
@@ -205,28 +206,33 @@ def inter_ring_pressures(blowby: BlowBy, pack: PistonPack, p_cyl, omega, grid: C
 CYCLE_BLOCK = 64
 
 
-def _rate(blowby: BlowBy, pc, y, inv_omega, area):
+def _gains(blowby: BlowBy, inv_omega):
+    """(5, k) factors of (ṁ₁ − ṁ₂, ṁ₂ − ṁ₃, ṁ₁, ṁ₂, ṁ₃) in d/dα of y: R T/V₂, R T/V₃, 1, 1, 1 over ω; ``inv_omega``
+    1/ω [s/rad] row (numpy or CasADi)."""
+    xp = backend.namespace(inv_omega)
+    rt = R_GAS * blowby.gas_temperature
+    return xp.vstack([rt / blowby.volume_2 * inv_omega, rt / blowby.volume_3 * inv_omega, *[inv_omega] * 3])
+
+
+def _rate(blowby: BlowBy, pc, y, gains, area):
     """d/dα of y = (p₂, p₃, M₁, M₂, M₃) (5 rows, one column per trace; numpy or CasADi) with ṁ₁ (cylinder →
     V₂), ṁ₂ (V₂ → V₃), ṁ₃ (V₃ → crankcase) through the gaps ``area`` (3 rows like y's) [m²]; ``pc`` the cylinder
-    pressure row [Pa], ``inv_omega`` 1/ω [s/rad] row."""
+    pressure row [Pa], ``gains`` of `_gains`."""
     xp = backend.namespace(pc, y)
     up = xp.vstack([pc, y[0:2, :]])
     down = xp.vstack([y[0:2, :], 0.0 * pc + blowby.crankcase_pressure])
     m = orifice_mass_flow(up, down, area, blowby.gas_temperature, blowby.discharge_coefficient,
                           blowby.heat_capacity_ratio)
-    m1, m2, m3 = m[0:1, :], m[1:2, :], m[2:3, :]
-    rows = [R_GAS * blowby.gas_temperature / blowby.volume_2 * (m1 - m2),
-            R_GAS * blowby.gas_temperature / blowby.volume_3 * (m2 - m3), m1, m2, m3]
-    return xp.vstack([row * inv_omega for row in rows])
+    return gains * xp.vstack([m[0:2, :] - m[1:3, :], m])
 
 
-def _rk4_step(blowby: BlowBy, y, pa, pb, inv_omega, area, h: float):
+def _rk4_step(blowby: BlowBy, y, pa, pb, gains, area, h: float):
     """One classical RK4 step of `_rate` over the crank-angle step ``h`` [rad], p_cyl linear from ``pa`` to ``pb``."""
     pm = 0.5 * (pa + pb)
-    k1 = _rate(blowby, pa, y, inv_omega, area)
-    k2 = _rate(blowby, pm, y + 0.5 * h * k1, inv_omega, area)
-    k3 = _rate(blowby, pm, y + 0.5 * h * k2, inv_omega, area)
-    k4 = _rate(blowby, pb, y + h * k3, inv_omega, area)
+    k1 = _rate(blowby, pa, y, gains, area)
+    k2 = _rate(blowby, pm, y + 0.5 * h * k1, gains, area)
+    k3 = _rate(blowby, pm, y + 0.5 * h * k2, gains, area)
+    k4 = _rate(blowby, pb, y + h * k3, gains, area)
     return y + h / 6.0 * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
 
 
@@ -243,7 +249,8 @@ def _compiled_cycle(blowby: BlowBy, pack: PistonPack, grid: CycleGrid) -> ZeroCo
     k = CYCLE_BLOCK
     y, pa, pb, w = ca.MX.sym("y", 5, k), ca.MX.sym("pa", 1, k), ca.MX.sym("pb", 1, k), ca.MX.sym("w", 1, k)
     area = ca.DM(_gap_columns(blowby, pack, k))
-    step = ca.Function("labyrinth_step", [y, pa, pb, w], [_rk4_step(blowby, y, pa, pb, w, area, grid.step)])
+    step = ca.Function("labyrinth_step", [y, pa, pb, w],
+                       [_rk4_step(blowby, y, pa, pb, _gains(blowby, w), area, grid.step)])
     cycle = step.mapaccum("labyrinth_cycle", grid.n_samples)
     fast = compiled.fast_function(cycle, "auto")
     return ZeroCopy(fast) if fast is not cycle else None
@@ -261,10 +268,10 @@ def _cycle(blowby: BlowBy, pack: PistonPack, p: np.ndarray, omega: np.ndarray, g
     fast = _compiled_cycle(blowby, pack, grid)
     if fast is None:
         y, history = y0, np.empty((n, 2, k))
-        inv_omega, area = 1.0 / omega, _gap_columns(blowby, pack, k)
+        gains, area = _gains(blowby, (1.0 / omega)[None, :]), _gap_columns(blowby, pack, k)
         for i in range(n):  # time stepping of a pre-processor (numpy ODE loop where no compiler is present)
             history[i] = y[:2]
-            y = _rk4_step(blowby, y, p[i][None, :], p[(i + 1) % n][None, :], inv_omega, area, grid.step)
+            y = _rk4_step(blowby, y, p[i][None, :], p[(i + 1) % n][None, :], gains, area, grid.step)
     else:
         y, history = _blocks(fast, y0, p, omega)
     traces = None
