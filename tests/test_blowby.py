@@ -248,3 +248,23 @@ def test_compiled_cycle_equals_the_numpy_loop(monkeypatch, tmp_path):
     np.testing.assert_allclose(mass_c, mass_n, rtol=1e-12)
     for a, b in zip(traces_c, traces_n, strict=True):
         np.testing.assert_allclose(a, b, rtol=1e-12, atol=1e-12 * np.abs(b).max())
+
+
+def test_labyrinth_cycle_falls_back_to_numpy_without_a_compiler_or_when_a_build_fails(monkeypatch):
+    from mechloss_casadi.errors import CompilerError
+
+    grid = CycleGrid(36)
+    monkeypatch.setenv(cm.SWITCH_ENV, "1")
+    bb._compiled_cycle.cache_clear()
+    monkeypatch.setattr(cm, "compiler", lambda: None)
+    assert bb._compiled_cycle(BB, PACK, grid) is None           # silent: the model's fallback names the cause
+    bb._compiled_cycle.cache_clear()
+    monkeypatch.setattr(cm, "compiler", lambda: "/usr/bin/cc")
+
+    def failing(*_a, **_k):
+        raise CompilerError("compiling the model with /usr/bin/cc failed (exit 1): boom")
+
+    monkeypatch.setattr(cm, "compiled_function", failing)
+    with pytest.warns(RuntimeWarning, match="blow-by cycle runs as a numpy loop"):
+        assert bb._compiled_cycle(BB, PACK, grid) is None
+    bb._compiled_cycle.cache_clear()

@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import functools
 import math
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -37,7 +38,7 @@ import numpy as np
 from .. import backend, compiled
 from ..components.piston import PistonPack
 from ..cycle import CycleGrid
-from ..errors import DataError, SolverError
+from ..errors import CompilerError, DataError, SolverError
 from ..schema import Section, param
 from ..units import m3_per_s_to_lpm
 from ..zero_copy import ZeroCopy
@@ -252,8 +253,15 @@ def _compiled_cycle(blowby: BlowBy, pack: PistonPack, grid: CycleGrid) -> ZeroCo
     step = ca.Function("labyrinth_step", [y, pa, pb, w],
                        [_rk4_step(blowby, y, pa, pb, _gains(blowby, w), area, grid.step)])
     cycle = step.mapaccum("labyrinth_cycle", grid.n_samples)
-    fast = compiled.fast_function(cycle, "auto")
-    return ZeroCopy(fast) if fast is not cycle else None
+    cc = compiled.compiler() if compiled.wanted("auto") else None
+    if cc is None:              # switched off, or no compiler (the model's own fallback says so)
+        return None
+    try:
+        return ZeroCopy(compiled.compiled_function(cycle, cc))
+    except CompilerError as err:
+        warnings.warn(f"mechloss_casadi: {err}; the blow-by cycle runs as a numpy loop (slower, same numbers)",
+                      RuntimeWarning, stacklevel=2)
+        return None
 
 
 def _cycle(blowby: BlowBy, pack: PistonPack, p: np.ndarray, omega: np.ndarray, grid: CycleGrid,
