@@ -49,7 +49,7 @@ import numpy as np
 import pandas as pd
 from scipy import stats
 
-from . import ipopt_calls
+from . import solver_calls
 from .bench import BenchData, distinct_points, validate_for_calibration
 from .channels import MODEL_INPUTS
 from .components.coolant_pump import CoolantPump
@@ -320,7 +320,7 @@ class _OncePerPoint(ca.Callback):
 
     def __init__(self, r_jac: ca.Function):
         ca.Callback.__init__(self)
-        self._f, self._key, self._out = r_jac, None, None
+        self._f, self._once = r_jac, solver_calls.LastCall(r_jac)
         self.construct("r_jac_once", {})
 
     def get_n_in(self) -> int:
@@ -336,13 +336,7 @@ class _OncePerPoint(ca.Callback):
         return self._f.sparsity_out(i)
 
     def eval(self, arg: list) -> list:
-        return ipopt_calls.guarded(lambda: self._once(arg), [self._f.sparsity_out(i) for i in range(2)])
-
-    def _once(self, arg: list) -> list:
-        key = b"".join(np.asarray(a, float).tobytes() for a in arg)
-        if key != self._key:
-            self._key, self._out = key, self._f(*arg)
-        return self._out
+        return solver_calls.guarded(lambda: self._once(*arg), [self._f.sparsity_out(i) for i in range(2)])
 
 
 def _solver(problem: _Problem, options: CalibrationOptions, attempt: Mapping[str, object], pieces: dict
@@ -391,11 +385,11 @@ def _solve(problem: _Problem, options: CalibrationOptions, start: np.ndarray | N
         t0 = time.perf_counter()
         try:
             sol = solver(x0=x0, p=data, lbx=lbx, ubx=ubx, lbg=0.0, ubg=np.inf)
-            ipopt_calls.raise_kept()     # a signal inside the callback stops the fit here
+            solver_calls.raise_kept()     # a signal inside the callback stops the fit here
         except RuntimeError as exc:
             raise SolverError(f"Ipopt failed on the calibration NLP ({exc})", status="casadi_error") from None
         wall += time.perf_counter() - t0
-        st = ipopt_calls.stats(solver)
+        st = solver_calls.stats(solver)
         iterations += int(st["iter_count"])
         if st["success"]:
             break
@@ -438,21 +432,18 @@ def _solve_trf(problem: _Problem, x0: np.ndarray, lbx: np.ndarray, ubx: np.ndarr
     from scipy.optimize import least_squares
 
     inv_sigma, nominal = 1.0 / problem.sigma, problem.nominal
-    last: dict = {}
 
-    def sweep(x: np.ndarray) -> dict:
-        if last.get("x") is None or not np.array_equal(last["x"], x):
-            y_hat, d_y = problem.numeric(x * nominal)
-            r, j = (y_hat - problem.measured) * inv_sigma, d_y * nominal[None, :] * inv_sigma[:, None]
-            finite = np.all(np.isfinite(r)) and np.all(np.isfinite(j))
-            last.update(x=np.array(x), r=r if finite else np.full_like(r, np.nan), j=j)
-        return last
+    def residual_jacobian(x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        y_hat, d_y = problem.numeric(x * nominal)
+        r, j = (y_hat - problem.measured) * inv_sigma, d_y * nominal[None, :] * inv_sigma[:, None]
+        return (r if np.all(np.isfinite(r)) and np.all(np.isfinite(j)) else np.full_like(r, np.nan)), j
 
+    sweep = solver_calls.LastCall(residual_jacobian)
     t0 = time.perf_counter()
-    if not np.all(np.isfinite(sweep(x0)["r"])):
+    if not np.all(np.isfinite(sweep(x0)[0])):
         raise SolverError(f"least squares of {list(problem.names)}: the model has no finite value at the start "
                           f"(implicit equations not converged or non-finite outputs)", status="start_not_finite")
-    sol = least_squares(lambda x: sweep(x)["r"], x0, jac=lambda x: sweep(x)["j"], bounds=(lbx, ubx),
+    sol = least_squares(lambda x: sweep(x)[0], x0, jac=lambda x: sweep(x)[1], bounds=(lbx, ubx),
                         method="trf", xtol=TRF_TOL, ftol=TRF_TOL, gtol=TRF_TOL)
     wall = time.perf_counter() - t0
     first = _first_order(sol.x, sol.jac.T @ sol.fun, lbx, ubx)

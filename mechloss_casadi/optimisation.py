@@ -45,7 +45,7 @@ import casadi as ca
 import numpy as np
 import pandas as pd
 
-from . import backend, ipopt_calls, parameters
+from . import backend, parameters, solver_calls
 from . import compiled as compiled_mod
 from .channels import file_range
 from .components.auxiliaries import AUXILIARIES
@@ -383,7 +383,9 @@ class LossOptimiser:
         self.true_minima = ca.Function("true_minima", [self._x, self._k], [true_min], ["x", "factors"],
                                        ["ratio"])
         self._solvers: dict[tuple, IpoptSolver] = {}
-        self._kept: dict[str, tuple] = {}          # `_last`
+        # what the last `_refine` and `_result` ask at the same point, and the baseline at the same factors
+        self._true_minima_kept = solver_calls.LastCall(lambda x, k: np.asarray(self.true_minima(x, k)).ravel())
+        self._baseline_kept = solver_calls.LastCall(lambda k: self.point_losses(self.baseline_settings, k))
 
     # ------------------------------------------------------------------------------ graph
     def settings_of(self, x) -> dict:
@@ -678,20 +680,11 @@ class LossOptimiser:
 
     def _true_minima_at(self, x, factors) -> np.ndarray:
         """`true_minima` at (x, factors) as numbers (the last `_refine` and `_result` ask at the same point)."""
-        return self._last("true_minima", (x, factors), lambda: np.asarray(self.true_minima(x, factors)).ravel())
+        return self._true_minima_kept(x, factors)
 
     def _baseline_losses(self, factors) -> np.ndarray:
         """`point_losses` at the baseline settings (the same for every solve at these factors)."""
-        return self._last("baseline", (factors,), lambda: self.point_losses(self.baseline_settings, factors)).copy()
-
-    def _last(self, name: str, arrays: tuple, compute: Callable[[], np.ndarray]) -> np.ndarray:
-        """``compute()``, kept under ``name`` with the numeric ``arrays`` it depends on: asked again with the
-        same arrays, the kept answer."""
-        key = tuple(np.asarray(a, float).tobytes() for a in arrays)
-        kept = self._kept.get(name)
-        if kept is None or kept[0] != key:
-            self._kept[name] = kept = (key, compute())
-        return kept[1]
+        return self._baseline_kept(factors).copy()
 
     def _refine(self, lbg: np.ndarray, x, g, lam_g, factors) -> bool:
         """Lower each active aggregated film/λ bound by its gap (true minimum − soft minimum) so that the
@@ -867,12 +860,12 @@ class IpoptSolver:
             t0, p = float(self._sweep.at(x0)[0][0]), np.zeros(0)
         sol = self.nlpsol(x0=np.r_[x0, t0], lbx=np.r_[lbx, -np.inf], ubx=np.r_[ubx, np.inf], lbg=np.r_[lbg, 0.0],
                           ubg=np.r_[ubg, 0.0], p=p)
-        ipopt_calls.raise_kept()         # a signal inside the one-sweep callbacks stops the solve here
+        solver_calls.raise_kept()         # a signal inside the one-sweep callbacks stops the solve here
         out = {k: np.asarray(sol[k]).ravel()[:-1] for k in ("x", "g", "lam_g", "lam_x")}
         return {**out, "f": float(sol["f"])}
 
     def stats(self) -> dict:
-        return ipopt_calls.stats(self.nlpsol)
+        return solver_calls.stats(self.nlpsol)
 
 
 #: Class names of CasADi's rootfinders that `acausal.System` builds ('newton', 'fast_newton').
@@ -908,23 +901,25 @@ class _OneSweep(ca.Callback):
 
     def __init__(self, sweep: ca.Function, start: ca.Function):
         ca.Callback.__init__(self)
-        self.sweep, self.start, self._p, self._x, self._out = sweep, start, ca.DM.zeros(sweep.nnz_in(1)), None, None
-        self._z, self._jacobian = None, None
+        self.sweep, self.start, self._p, self._z = sweep, start, ca.DM.zeros(sweep.nnz_in(1)), None
+        self._swept, self._jacobian = solver_calls.LastCall(self._sweep_at), None
         self.construct("nlp_one_sweep", {"enable_fd": False})
 
     def bind(self, p: np.ndarray) -> None:
         """Parameters of the next solve; its first sweep starts the rootfinders at their explicit start."""
-        self._p, self._x, self._z = ca.DM(np.asarray(p, float).ravel()), None, None    # converted once per solve
+        self._p, self._z = ca.DM(np.asarray(p, float).ravel()), None    # converted once per solve
+        self._swept.forget()
 
     def at(self, x) -> tuple[ca.DM, ca.DM]:
         """([f; g], ∂[f; g]/∂x) at x, swept once per x."""
-        x = np.asarray(x, float).ravel()
-        if self._x is None or not np.array_equal(x, self._x):
-            z = self.start(x, self._p) if self._z is None else self._z
-            *self._out, z = self.sweep(x, self._p, z)
-            # a failed solve (NaN at an absurd trial point) must not become the start of every later sweep
-            self._x, self._z = x, (z if np.all(np.isfinite(np.asarray(z))) else None)
-        return self._out
+        return self._swept(np.asarray(x, float).ravel())
+
+    def _sweep_at(self, x: np.ndarray) -> list:
+        z = self.start(x, self._p) if self._z is None else self._z
+        *out, z = self.sweep(x, self._p, z)
+        # a failed solve (NaN at an absurd trial point) must not become the start of every later sweep
+        self._z = z if np.all(np.isfinite(np.asarray(z))) else None
+        return out
 
     def get_n_in(self) -> int:
         return 1
@@ -939,7 +934,7 @@ class _OneSweep(ca.Callback):
         return self.sweep.sparsity_out(0)
 
     def eval(self, args):
-        return ipopt_calls.guarded(lambda: [self.at(args[0])[0]], [self.sweep.sparsity_out(0)])
+        return solver_calls.guarded(lambda: [self.at(args[0])[0]], [self.sweep.sparsity_out(0)])
 
     def has_jacobian(self) -> bool:
         return True
@@ -970,7 +965,7 @@ class _SweepJacobian(ca.Callback):
         return self.rows.sweep.sparsity_out(1)
 
     def eval(self, args):
-        return ipopt_calls.guarded(lambda: [self.rows.at(args[0])[1]], [self.rows.sweep.sparsity_out(1)])
+        return solver_calls.guarded(lambda: [self.rows.at(args[0])[1]], [self.rows.sweep.sparsity_out(1)])
 
 
 def run_ipopt(solver: IpoptSolver, x0, lbx, ubx, lbg, ubg, p=None):

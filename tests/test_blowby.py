@@ -227,7 +227,7 @@ def _labyrinth_cycle(monkeypatch, compiled: bool, *args):
     bb._compiled_cycle.cache_clear()
     try:
         assert (bb._compiled_cycle(BB, PACK, args[2]) is not None) is compiled
-        return bb._cycle(BB, PACK, *args, record=True)
+        return bb._cycle(BB, PACK, *args)
     finally:
         bb._compiled_cycle.cache_clear()
 

@@ -170,7 +170,7 @@ def inter_ring_pressures(blowby: BlowBy, pack: PistonPack, p_cyl, omega, grid: C
     traces, masses = [np.empty((n, z)) for _ in range(3)], np.empty((3, z))
     cycles = 0
     for _ in range(max_iterations):
-        end, cycle_traces, masses[:, todo] = _cycle(blowby, pack, p[:, todo], w[todo], grid, x[:, todo], record=True)
+        end, cycle_traces, masses[:, todo] = _cycle(blowby, pack, p[:, todo], w[todo], grid, x[:, todo])
         cycles += 1
         for whole, part in zip(traces, cycle_traces, strict=True):
             whole[:, todo] = part
@@ -203,7 +203,7 @@ def inter_ring_pressures(blowby: BlowBy, pack: PistonPack, p_cyl, omega, grid: C
         cycles=cycles, periodicity_error=float(np.abs(residual).max()))
 
 
-#: Columns (cylinders × points × shooting directions) of one compiled cycle call; the last block is padded.
+#: Columns (distinct traces of cylinders × points) of one compiled cycle call; the last block is padded.
 CYCLE_BLOCK = 64
 
 
@@ -265,11 +265,11 @@ def _compiled_cycle(blowby: BlowBy, pack: PistonPack, grid: CycleGrid) -> ZeroCo
 
 
 def _cycle(blowby: BlowBy, pack: PistonPack, p: np.ndarray, omega: np.ndarray, grid: CycleGrid,
-           start: np.ndarray, record: bool = False):
+           start: np.ndarray):
     """One cycle from the start pressures ``start`` (2, k) for the k columns of ``p`` (n, k), classical RK4
     in crank angle at the grid step (p_cyl linear in between), ``omega`` (k,) [rad/s].
 
-    Returns (end pressures (2, k), [p₂, p₃, ṁ₃] traces on the grid if ``record``, cycle masses (3, k) [kg]).
+    Returns (end pressures (2, k), [p₂, p₃, ṁ₃] traces on the grid, cycle masses (3, k) [kg]).
     """
     n, k = p.shape
     y0 = np.vstack([start, np.zeros((3, k))])
@@ -282,13 +282,10 @@ def _cycle(blowby: BlowBy, pack: PistonPack, p: np.ndarray, omega: np.ndarray, g
             y = _rk4_step(blowby, y, p[i][None, :], p[(i + 1) % n][None, :], gains, area, grid.step)
     else:
         y, history = _blocks(fast, y0, p, omega)
-    traces = None
-    if record:
-        p2, p3 = history[:, 0], history[:, 1]
-        traces = [p2, p3, orifice_mass_flow(p3, blowby.crankcase_pressure, blowby.gap_areas(pack)[2],
-                                            blowby.gas_temperature, blowby.discharge_coefficient,
-                                            blowby.heat_capacity_ratio)]
-    return y[:2], traces, y[2:]
+    p2, p3 = history[:, 0], history[:, 1]
+    m3 = orifice_mass_flow(p3, blowby.crankcase_pressure, blowby.gap_areas(pack)[2], blowby.gas_temperature,
+                           blowby.discharge_coefficient, blowby.heat_capacity_ratio)
+    return y[:2], [p2, p3, m3], y[2:]
 
 
 def _blocks(fast: ZeroCopy, y0: np.ndarray, p: np.ndarray, omega: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

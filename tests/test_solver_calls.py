@@ -4,11 +4,11 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from mechloss_casadi import ipopt_calls
+from mechloss_casadi import solver_calls
 
 
 class _Quadratic(ca.Callback):
-    """f(x) = |x − (1, 2)|² through `ipopt_calls.guarded`; raises ``exc`` at evaluation ``at``."""
+    """f(x) = |x − (1, 2)|² through `solver_calls.guarded`; raises ``exc`` at evaluation ``at``."""
 
     def __init__(self, at: int, exc: BaseException):
         ca.Callback.__init__(self)
@@ -28,7 +28,7 @@ class _Quadratic(ca.Callback):
         return ca.Sparsity.dense(1, 1)
 
     def eval(self, args):
-        return ipopt_calls.guarded(lambda: self._value(args[0]), [ca.Sparsity.dense(1, 1)])
+        return solver_calls.guarded(lambda: self._value(args[0]), [ca.Sparsity.dense(1, 1)])
 
     def _value(self, x):
         self.calls += 1
@@ -44,7 +44,7 @@ def _solve(f: _Quadratic) -> dict:
                                                           "print_time": False,
                                                           "ipopt.hessian_approximation": "limited-memory"})
     sol = solver(x0=[0.0, 0.0])
-    ipopt_calls.raise_kept()
+    solver_calls.raise_kept()
     return {"x": np.asarray(sol["x"]).ravel(), "success": solver.stats()["success"]}
 
 
@@ -59,9 +59,24 @@ def test_a_signal_inside_a_callback_is_raised_after_the_solve_and_nothing_is_pri
 
 
 def test_an_ordinary_error_inside_a_callback_is_not_kept():
+    def bug():
+        raise ValueError("bug")
+
     with pytest.raises(ValueError):
-        ipopt_calls.guarded(lambda: (_ for _ in ()).throw(ValueError("bug")), [ca.Sparsity.dense(1, 1)])
-    ipopt_calls.raise_kept()                                     # nothing kept: returns
+        solver_calls.guarded(bug, [ca.Sparsity.dense(1, 1)])
+    solver_calls.raise_kept()                                     # nothing kept: returns
+
+
+def test_last_call_computes_once_per_distinct_arguments():
+    calls = []
+    kept = solver_calls.LastCall(lambda x, k: calls.append(1) or np.asarray(x) * k)
+    x = np.array([1.0, 2.0])
+    assert np.array_equal(kept(x, 3.0), [3.0, 6.0]) and np.array_equal(kept(x.copy(), 3.0), [3.0, 6.0])
+    assert len(calls) == 1                                        # equal arguments: the kept answer
+    assert np.array_equal(kept(x, 4.0), [4.0, 8.0]) and len(calls) == 2
+    kept.forget()
+    kept(x, 4.0)
+    assert len(calls) == 3
 
 
 def test_stats_of_a_solve_that_never_iterated_count_no_iterations():
@@ -71,11 +86,11 @@ def test_stats_of_a_solve_that_never_iterated_count_no_iterations():
     solver = ca.nlpsol("s", "ipopt", {"x": x, "f": x**2}, {"ipopt.print_level": 0, "ipopt.sb": "yes",
                                                           "print_time": False, "ipopt.linear_solver": "ma57"})
     solver(x0=1.0)
-    st = ipopt_calls.stats(solver)
+    st = solver_calls.stats(solver)
     if st["success"]:
         pytest.skip("this Ipopt has HSL's MA57")
     assert st["return_status"] == "Invalid_Option" and st["iter_count"] == 0
     solver = ca.nlpsol("t", "ipopt", {"x": x, "f": (x - 1.0)**2}, {"ipopt.print_level": 0, "ipopt.sb": "yes",
                                                                   "print_time": False})
     solver(x0=0.0)
-    assert ipopt_calls.stats(solver)["iter_count"] == solver.stats()["iter_count"] >= 1
+    assert solver_calls.stats(solver)["iter_count"] == solver.stats()["iter_count"] >= 1

@@ -1,11 +1,14 @@
-"""Calling CasADi's Ipopt: a signal's exception inside a Python callback, and the stats of a solve.
+"""What the solver drivers share: a signal's exception inside a Python callback, the stats of an Ipopt solve, and
+an answer kept for the last arguments.
 
 A Python `casadi.Callback` runs inside CasADi's C++: an exception raised in its ``eval`` is printed as a
 Python traceback and reaches Ipopt as a failed evaluation, which Ipopt steps around and goes on from. A
 KeyboardInterrupt, or the CLI's exception for SIGTERM (a BaseException that is not an Exception), raised there
 by the signal handler would be lost and the solve would finish as if nothing had happened. `guarded` keeps it
 instead and answers NaN from then on, at which Ipopt stops; `raise_kept` raises it once the solver has returned.
-`stats` is the solver's stats with an iteration count that is always the number of iterations made.
+`stats` is the solver's stats with an iteration count that is always the number of iterations made. `LastCall`
+keeps a function's answer for its last numeric arguments: a solver asks for the residual and then the Jacobian,
+or the rows and then their Jacobian, at the same point, and one sweep answers both.
 """
 
 from __future__ import annotations
@@ -14,6 +17,7 @@ import math
 from collections.abc import Callable, Sequence
 
 import casadi as ca
+import numpy as np
 
 _kept: list[BaseException] = []
 
@@ -46,3 +50,20 @@ def stats(solver: ca.Function) -> dict:
     if "iterations" not in st:
         st["iter_count"] = 0
     return st
+
+
+class LastCall:
+    """``f(*arrays)``, computed once per distinct numeric arguments in a row: asked again with equal arguments
+    (bit for bit), the kept answer; `forget` drops it."""
+
+    def __init__(self, f: Callable):
+        self.f, self._key, self._value = f, None, None
+
+    def __call__(self, *arrays):
+        key = tuple(np.asarray(a, float).tobytes() for a in arrays)
+        if key != self._key:
+            self._value, self._key = self.f(*arrays), key
+        return self._value
+
+    def forget(self) -> None:
+        self._key = self._value = None
