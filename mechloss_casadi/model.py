@@ -49,6 +49,7 @@ from .engine.factors import FACTOR_NAMES
 from .engine.spec import EngineSpec
 from .engine.traces import TRACE_NAMES
 from .errors import DataError, SolverError, SpecError
+from .split_point import SplitPoint, split_plan
 from .zero_copy import ZeroCopy
 
 #: Loss components in the order of the model's power vectors ([T18 Eqs. 2–3]): friction, pumps, auxiliaries.
@@ -369,10 +370,24 @@ class EngineLossModel:
         return f.map(m, "thread", threads) if threads > 1 else f.map(m)
 
     @functools.lru_cache(maxsize=4)  # noqa: B019 - one model object lives as long as its maps
-    def numeric(self, m: int, threads: int = 2) -> ZeroCopy:
+    def numeric(self, m: int, threads: int = 2) -> ZeroCopy | SplitPoint:
         """`mapped` (the `fast` function over ``m`` points) called with numpy arrays by name, returning numpy
-        arrays by name without CasADi's DM conversions (`zero_copy.ZeroCopy`; same numbers)."""
+        arrays by name without CasADi's DM conversions (`zero_copy.ZeroCopy`; same numbers). One point on
+        ``threads`` ≥ 2 with the compiled `fast`: the two halves of `split_point` on two threads (`split`)."""
+        if m == 1 and threads > 1 and self.split is not None:
+            return self.split
         return ZeroCopy(self.mapped(m, threads))
+
+    @functools.cached_property
+    def split(self) -> SplitPoint | None:
+        """One point of the compiled `fast` as two concurrent halves and their combination
+        (`split_point.SplitPoint`, the same numbers), built on first use: three more libraries, ≈ 6 s of gcc at
+        720 × 4 samples, then cached on disk. None in CasADi's VM (``compiled=False`` or no compiler: one
+        call there is not slower) or when no split halves the work (`split_point.split_plan`)."""
+        if self.fast is self.function:
+            return None
+        plan = split_plan(self.function)
+        return None if plan is None else SplitPoint(self.function, plan, self.compiled)
 
     def complete_traces(self, points: pd.DataFrame, traces: dict | None) -> dict[str, np.ndarray]:
         """Check given traces (points, n, z) and fill what is missing (synthetic p_cyl, blow-by p_v2/p_v3)."""
