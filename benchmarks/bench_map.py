@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import os
 import resource
+import statistics
 import subprocess
 import sys
 import time
@@ -51,9 +52,11 @@ from benchmarks.bench_friction import (
 from benchmarks.bench_mechanism import Buffered
 from benchmarks.plain_numpy import RTOL, engine_tables, raw_powers
 from mechloss_casadi import COMPONENTS, EngineLossModel, ModelOptions, load_engine
+from mechloss_casadi.compiled import fast_function
 from mechloss_casadi.components.coolant_pump import coolant_pump_power
 from mechloss_casadi.components.fuel_pump import fuel_pump_power
 from mechloss_casadi.points import points_from_frame
+from mechloss_casadi.zero_copy import ZeroCopy
 
 COMPARED = ("piston", "bearings", "valvetrain", "coolant_pump", "fuel_pump")
 ROWS = [COMPONENTS.index(c) for c in COMPARED]
@@ -107,6 +110,9 @@ def _prepare(notes: list[str], m: int) -> dict[str, Callable[[], Any]]:
         call = fast.numeric(m, threads)
         return lambda: call(**args)["raw"][ROWS]
 
+    if m == 1:
+        notes.append(split_note(fast, args, plain_baseline(model, points, traces), package(1), package(2)))
+
     notes.insert(0, f"EngineLossModel build (720 samples) {t_build:.2f} s, once per engine (not a ratio); "
                     f"traces of the {MAP_POINTS} points (synthetic p_cyl + blow-by labyrinth) {t_traces:.2f} s, "
                     f"precomputed")
@@ -124,8 +130,51 @@ def compiled_maps(model, m: int, plain, buffered, notes: list[str]) -> dict[str,
     return {"compiled_serial": plain(compiled.map(m)), "compiled_thread": buffered(compiled.map(m, "thread", 2))}
 
 
+def interleaved(calls: dict[str, Callable[[], Any]], rounds: int = 15, block: float = 0.05) -> dict[str, list[float]]:
+    """Seconds per call of each of ``calls``, measured in turn: ``rounds`` rounds of one ``block``-second loop
+    of each (shared cores drift: the candidates see the same load)."""
+    numbers = {}
+    for name, fn in calls.items():   # warm-up and loop length
+        start, n = time.perf_counter(), 0
+        while time.perf_counter() - start < block:
+            fn()
+            n += 1
+        numbers[name] = n
+    samples: dict[str, list[float]] = {name: [] for name in calls}
+    for _ in range(rounds):
+        for name, fn in calls.items():
+            start = time.perf_counter()
+            for _ in range(numbers[name]):
+                fn()
+            samples[name].append((time.perf_counter() - start) / numbers[name])
+    return samples
+
+
+def split_note(model: EngineLossModel, args: dict, baseline, one_thread, two_threads) -> str:
+    """The one-point split (`split_point`) measured interleaved with the baseline: each half alone, the package
+    path on 1 and 2 threads (min / median ms), and the halves' estimated cost shares."""
+    split = model.split
+    if split is None:
+        return "one point, 2 threads: no split (the package path makes one call)"
+    halves = [ZeroCopy(fast_function(h, True)) for h in split.plan.halves]
+    inputs = [{k: v for k, v in args.items() if k in h.function.name_in()} for h in halves]
+    samples = interleaved({"plain numpy": baseline, "1 thread": one_thread, "2 threads": two_threads,
+                           "half 0 alone": lambda: halves[0](**inputs[0]),
+                           "half 1 alone": lambda: halves[1](**inputs[1])})
+    text = ", ".join(f"{name} {min(t) * 1e3:.3f} / {statistics.median(t) * 1e3:.3f} ms" for name, t in samples.items())
+    base = statistics.median(samples["plain numpy"])
+    shares = " / ".join(f"{c / split.plan.total:.2f}" for c in split.plan.costs)
+    leaves = "; ".join(f"half {h}: raw rows {[COMPONENTS[i] for i in split.plan.raw_rows[h]]} + "
+                       f"{list(split.plan.leaves[h])}" for h in (0, 1))
+    return (f"one point split on two threads, interleaved (15 rounds, min / median): {text}; 2 threads / numpy "
+            f"{statistics.median(samples['2 threads']) / base:.2f} (median), 1 thread / numpy "
+            f"{statistics.median(samples['1 thread']) / base:.2f}; estimated cost shares of the halves {shares}; "
+            f"{leaves}")
+
+
 def map_case(m: int = MAP_POINTS) -> Case:
-    """Raw powers at the first ``m`` reference-map points (``m`` = 1: one point, no thread variants)."""
+    """Raw powers at the first ``m`` reference-map points (``m`` = 1: one point, no thread maps; the package path
+    on 2 threads is the split of `split_point`, measured interleaved with the baseline in the notes)."""
     notes = ["the oil pump (implicit circuit in the model, closed form in numpy) is left out of the comparison",
              "package path: `EngineLossModel(compiled=True).numeric(m, threads)`, what `evaluate` calls (compiled C, "
              "numpy bound to the Function's buffer: no DM conversion)"]
@@ -144,7 +193,7 @@ def map_case(m: int = MAP_POINTS) -> Case:
         "package path (compiled, zero-copy), 2 threads": run["package_2"],
     }
     if m == 1:
-        candidates = {k: v for k, v in candidates.items() if "thread(2)" not in k and "2 threads" not in k}
+        candidates = {k: v for k, v in candidates.items() if "thread(2)" not in k}
     return Case(
         name=f"map_{m}_points_4cyl_720" if m > 1 else "one_point_4cyl_720",
         description=f"raw powers of {', '.join(COMPARED)} at the first {m} reference map point(s)",

@@ -12,8 +12,8 @@ evaluates every implicit equation's residual (and every solve it needs): it cove
 `SplitPoint(f)` evaluates the plan: one half on the process's worker thread (`Worker`: one daemon thread
 for every model, restarted in a forked child), the other on the calling thread — the compiled calls release
 the GIL (`zero_copy.ZeroCopy`) — and the combination after both. Same inputs, outputs and numbers as ``f``
-(each node is the same generated C); concurrent callers are safe, and an exception of the worker's half is
-raised in the caller. Building the halves compiles two more libraries and the combination a third (gcc,
+(each node is the same generated C); one call at a time per object (a lock), and an exception of the worker's
+half is raised in the caller. Building the halves compiles two more libraries and the combination a third (gcc,
 seconds each; cached on disk like the model: `compiled`).
 """
 
@@ -202,7 +202,7 @@ class Worker:
         self._pid: int | None = None
         self._jobs: queue.SimpleQueue = queue.SimpleQueue()
 
-    def submit(self, call: Callable[[], dict]) -> Job:
+    def submit(self, call: Callable[[], object]) -> Job:
         """Run ``call`` on the worker thread; `Job.result` waits for it."""
         with self._lock:
             if self._pid != os.getpid():
@@ -217,13 +217,13 @@ class Worker:
 class Job:
     """A call to run on the `Worker` and its outcome."""
 
-    def __init__(self, call: Callable[[], dict]):
+    def __init__(self, call: Callable[[], object]):
         self.call = call
         self.done = threading.Event()
-        self.value: dict | None = None
+        self.value: object = None
         self.error: BaseException | None = None
 
-    def result(self) -> dict:
+    def result(self) -> object:
         """The call's value once it has run; its exception raised here if it raised one."""
         self.done.wait()
         if self.error is not None:
@@ -249,16 +249,18 @@ class SplitPoint:
     """The one-point model Function ``f`` evaluated as the two halves of ``plan`` (`split_plan`) on two threads
     and their combination; called like `zero_copy.ZeroCopy` of ``f`` (numpy inputs by name → numpy outputs by
     name, the same numbers). ``mode``: how the halves and the combination are built (`compiled.fast_function`).
-    Concurrent callers are safe: each part is a `ZeroCopy` (one call at a time) and the worker runs one half at a
-    time; a call's values are its own."""
+    One call at a time (a lock: the halves' bound memory is shared); the calling thread copies the inputs into
+    both halves (`ZeroCopy.load`), so the worker only runs its compiled half (without the GIL)."""
 
     def __init__(self, f: ca.Function, plan: SplitPlan, mode="auto"):
         self.function = f
         self.plan = plan
-        self._parts = [ZeroCopy(compiled_mod.fast_function(g, mode)) for g in (*plan.halves, plan.combination)]
+        self._halves = [ZeroCopy(compiled_mod.fast_function(g, mode)) for g in plan.halves]
+        self._combination = ZeroCopy(compiled_mod.fast_function(plan.combination, mode))
         self._inputs = [set(g.name_in()) for g in (*plan.halves, plan.combination)]
         self._rows = [list(rows) for rows in plan.raw_rows]
         self._n_raw = f.size1_out(SPLIT_OUTPUT)
+        self._lock = threading.Lock()
 
     def __call__(self, **args) -> dict[str, np.ndarray]:
         f = self.function
@@ -266,14 +268,18 @@ class SplitPoint:
         if unknown:
             raise DataError(f"{f.name()}: no input(s) {unknown}; inputs are {f.name_in()}")
         first, second, last = ({k: v for k, v in args.items() if k in names} for names in self._inputs)
-        job = WORKER.submit(lambda: self._parts[0](**first))
-        try:
-            here = self._parts[1](**second)
-        finally:
-            there = job.result()
+        with self._lock:           # the halves' bound memory is this object's
+            self._halves[0].load(first)   # inputs copied here: the worker only runs the compiled half
+            self._halves[1].load(second)
+            job = WORKER.submit(self._halves[0].run)
+            try:
+                self._halves[1].run()
+            finally:
+                job.result()
+            there, here = (half.read() for half in self._halves)
         raw = np.empty((self._n_raw, 1))
         for rows, part in zip(self._rows, (there, here), strict=True):
             if rows:
                 raw[rows, 0] = part[ROWS_OUTPUT][:, 0]
-        found = {SPLIT_OUTPUT: raw, **there, **here, **self._parts[2](**last, raw=raw)}
+        found = {SPLIT_OUTPUT: raw, **there, **here, **self._combination(**last, raw=raw)}
         return {name: found[name] for name in f.name_out()}

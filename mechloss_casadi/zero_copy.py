@@ -5,7 +5,8 @@
 input and output to the Function's buffer instead: a call copies the given inputs into the bound memory,
 runs the Function and returns copies of the outputs — the same numbers as ``f(**args)``, as numpy arrays of
 the outputs' (rows, columns). CasADi stores matrices column-major, so an (r, c) matrix is bound as a
-C-contiguous (c, r) array. One call at a time (a lock): the bound memory is shared.
+C-contiguous (c, r) array. One call at a time (`lock`): the bound memory is shared; `load`, `run` and `read`
+are the call's three steps.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ class ZeroCopy:
             if sparse:
                 raise ModelError(f"ZeroCopy({f.name()}): {kind} {sparse[0]} is sparse; only dense ones bind")
         self.function = f
-        self._buffer, self._run = f.buffer()     # the buffer holds raw pointers into the arrays below
+        self._buffer, self.run = f.buffer()     # the buffer holds raw pointers into the arrays below
         self._ins = [np.zeros((f.size2_in(i), f.size1_in(i))) for i in range(f.n_in())]
         self._outs = [np.zeros((f.size2_out(i), f.size1_out(i))) for i in range(f.n_out())]
         for i, a in enumerate(self._ins):
@@ -35,28 +36,37 @@ class ZeroCopy:
         for i, o in enumerate(self._outs):
             self._buffer.set_res(i, memoryview(o))
         self._defaults = [float(f.default_in(i)) for i in range(f.n_in())]
-        self._lock = threading.Lock()
+        self.lock = threading.Lock()
 
     def __call__(self, **args) -> dict[str, np.ndarray]:
+        with self.lock:
+            self.load(args)
+            self.run()
+            return self.read()
+
+    def load(self, args: dict) -> None:
+        """Copy the inputs ``args`` (by name) into the bound memory, defaults where not given; `run` then
+        evaluates ``f`` on them (without the GIL) and `read` returns the outputs. Hold `lock` around the three."""
         f = self.function
         unknown = sorted(set(args) - set(f.name_in()))
         if unknown:
             raise DataError(f"{f.name()}: no input(s) {unknown}; inputs are {f.name_in()}")
-        with self._lock:
-            for i, (name, bound) in enumerate(zip(f.name_in(), self._ins, strict=True)):
-                if name not in args:
-                    bound[...] = self._defaults[i]
-                    continue
-                value = np.asarray(args[name], dtype=float)
-                rows, cols = bound.shape[::-1]
-                vector = min(rows, cols) == 1 and value.size == rows * cols and value.ndim <= 2
-                if value.size == 1:                                  # a scalar fills the input, as in f(**args)
-                    bound[...] = value.reshape(())
-                elif value.shape == (rows, cols):
-                    bound[...] = value.T
-                elif vector:                                         # a vector given as row, column or 1-D
-                    bound[...] = value.reshape(cols, rows)
-                else:
-                    raise DataError(f"{f.name()}: input {name!r} has shape {value.shape}; expected ({rows}, {cols})")
-            self._run()
-            return {name: o.T.copy() for name, o in zip(f.name_out(), self._outs, strict=True)}
+        for i, (name, bound) in enumerate(zip(f.name_in(), self._ins, strict=True)):
+            if name not in args:
+                bound[...] = self._defaults[i]
+                continue
+            value = np.asarray(args[name], dtype=float)
+            rows, cols = bound.shape[::-1]
+            vector = min(rows, cols) == 1 and value.size == rows * cols and value.ndim <= 2
+            if value.size == 1:                                  # a scalar fills the input, as in f(**args)
+                bound[...] = value.reshape(())
+            elif value.shape == (rows, cols):
+                bound[...] = value.T
+            elif vector:                                         # a vector given as row, column or 1-D
+                bound[...] = value.reshape(cols, rows)
+            else:
+                raise DataError(f"{f.name()}: input {name!r} has shape {value.shape}; expected ({rows}, {cols})")
+
+    def read(self) -> dict[str, np.ndarray]:
+        """Copies of the outputs of the last `run` by name, as (rows, columns) arrays."""
+        return {name: o.T.copy() for name, o in zip(self.function.name_out(), self._outs, strict=True)}

@@ -118,10 +118,18 @@ def test_toy_split_equals_the_function():
     _assert_same(ZeroCopy(f)(**_toy_args()), sp.SplitPoint(f, plan, False)(**_toy_args()))
 
 
-def test_an_exception_of_the_worker_half_reaches_the_caller():
+def test_an_exception_of_the_worker_half_reaches_the_caller(monkeypatch):
     f = _toy()
     split = sp.SplitPoint(f, sp.split_plan(f), False)
-    with pytest.raises(DataError, match="'y' has shape"):      # y is read by the worker's half only
+
+    def broken():
+        raise RuntimeError("half 0 failed")
+
+    monkeypatch.setattr(split._halves[0], "run", broken)     # the half the worker runs
+    with pytest.raises(RuntimeError, match="half 0 failed"):
+        split(**_toy_args())
+    monkeypatch.undo()
+    with pytest.raises(DataError, match="'y' has shape"):
         split(**{**_toy_args(), "y": np.ones(3)})
     with pytest.raises(DataError, match="no input"):
         split(**_toy_args(), z=1.0)
