@@ -1,7 +1,7 @@
 """One operating point of ``cycle_losses`` on two threads: two compiled halves run concurrently, then a combination.
 
 `split_plan(f)` cuts the model Function ``f`` (one point, flat graph) at its leaves — each row of ``raw`` (the
-component powers before the [T18 Eq. 65] factors) and every output that does not use ``raw`` (film and
+component powers before the calibration factors) and every output that does not use ``raw`` (film and
 film-parameter traces, oil pressure rise, coolant flow, ``residual_norm``) — and assigns them to two halves so
 that the larger half's estimated cost (`graph_cost`: element operations of the nodes a half needs, shared
 nodes counted in both) is smallest. Each half is a Function of the point inputs that contains only the nodes
