@@ -70,11 +70,12 @@ RESIDUAL_TOL = 1e-8
 class ModelOptions:
     """Numerical options: grid size and how the implicit equations (Ocvirk [T18 Eq. 21], oil circuit) are solved.
 
-    ``solver="fast_newton"`` (default): CasADi's code-generatable Newton rootfinder, at most ``newton_steps``
-    steps; derivatives by the implicit-function theorem (one linear solve per direction; measured 19× faster
-    value + gradient than the unrolled form at 720 samples). ``"unrolled"``: exactly ``newton_steps`` Newton
-    steps written into the graph. Either way ``residual_norm`` is an output and `evaluate` refuses an answer
-    above `RESIDUAL_TOL`.
+    ``solver="fast_newton"`` (default): the equations declared elementwise (Ocvirk's:
+    `bearings.OCVIRK_NEWTON_STEPS` steps) by their unrolled steps, the coupled rest (the oil circuit) by CasADi's
+    code-generatable Newton rootfinder, at most ``newton_steps`` steps, derivatives by the implicit-function
+    theorem (`acausal.System`; docs/design.md §4). ``"unrolled"``: exactly ``newton_steps`` Newton steps of the
+    whole system written into the graph. Either way ``residual_norm`` is an output and `evaluate` refuses an
+    answer above `RESIDUAL_TOL`.
     """
 
     n_samples: int = 720

@@ -568,7 +568,7 @@ class LossOptimiser:
         """Minimise the weighted N_fr + N_a at ``factors`` (default: the spec's calibration). Without shared
         variables and design parameters (`separable` maps and single points) the problem is solved point by point
         (`_solve_points`; the same optimum as the joint NLP, ``joint=True``); ``progress`` then gets one line per
-        point solved."""
+        point solved (none for a single point: its result says it)."""
         factors = np.asarray(self.model.spec.calibration.vector() if factors is None else factors, float)
         x = np.array(self.scaled(self.baseline_settings) if x0 is None else x0, float).ravel()
         lbx, ubx = self.variable_bounds()
@@ -628,7 +628,7 @@ class LossOptimiser:
             if not stats["success"]:
                 raise SolverError(self._failure_message(stats, sol["x"], sol["g"], lbx, ubx, point=i),
                                   status=stats["return_status"], stats=stats)
-            if progress is not None:
+            if progress is not None and len(todo) > 1:      # a single point's solve is the result's own line
                 progress(f"point {self.points['point_id'].iloc[i]} ({i + 1}/{len(todo)}"
                          f"{', re-solved with its refined film bounds' if again else ''}): {stats['return_status']}, "
                          f"{stats['iter_count']} iterations, {elapsed:.2f} s")
@@ -874,10 +874,9 @@ _ROOTFINDERS = ("Newton", "FastNewton")
 
 def _warm_started(x, p, fg) -> tuple[ca.Function, ca.Function]:
     """The one sweep (x, p, z₀) → ([f; g], ∂[f; g]/∂x, z) of an NLP's rows with every rootfinder of their graph
-    (the model's implicit equations, Ocvirk [T18 Eq. 21] and the oil circuit) started at its part of z₀ instead
-    of its explicit start, z the solutions; and (x, p) → the explicit starts. The solutions and their
-    implicit-function derivatives do not depend on the start (one point, 180 samples: 8 Newton steps from the
-    explicit start, fewer from the last iterate's solution; 1.93 → 1.59 ms per sweep, the same rows to 1e-15)."""
+    (the model's coupled implicit equations: the oil circuit; Ocvirk's [T18 Eq. 21] are unrolled elementwise steps,
+    docs/design.md §4) started at its part of z₀ instead of its explicit start, z the solutions; and (x, p) → the
+    explicit starts. The solutions and their implicit-function derivatives do not depend on the start."""
     rows = ca.Function("nlp_rows", [x, p], [fg])
     calls = [rows.instruction_MX(i) for i in range(rows.n_instructions()) if rows.instruction_id(i) == ca.OP_CALL]
     roots = [c for c in calls if c.which_function().class_name() in _ROOTFINDERS]

@@ -255,3 +255,76 @@ def test_reference_to_a_component_outside_the_system_is_named():
     c.equation(x - a, name="law")
     with pytest.raises(ModelError, match=r"\['outside__a'\].*missing from the system"):
         System("s", [c]).to_function("f")
+
+
+def cubic(newton_steps: int | None, n: int = 50, coupling: float = 0.0) -> Component:
+    """x³ + x − a = 0 per entry (Cardano's root is the reference), optionally declared elementwise; with
+    ``coupling`` ≠ 0 entry i also involves entry i − 1 (not elementwise)."""
+    c = Component("cubic")
+    a = c.input("a", shape=(n, 1))
+    x = c.variable("x", shape=(n, 1), start=ca.sign(a) * ca.fabs(a) ** (1.0 / 3.0))
+    c.equation(x**3 + x - a + coupling * ca.vertcat(0, x[:-1]), name="law", newton_steps=newton_steps)
+    c.output("x", x)
+    return c
+
+
+def cardano(a: np.ndarray) -> np.ndarray:
+    d = np.sqrt(a**2 / 4 + 1 / 27)
+    return np.cbrt(a / 2 + d) + np.cbrt(a / 2 - d)
+
+
+def rootfinder_sizes(f: ca.Function) -> list[int]:
+    """Unknowns of each rootfinder called in the (inlined) graph of ``f``."""
+    calls = [f.instruction_MX(k).which_function() for k in range(f.n_instructions())
+             if f.instruction_id(k) == ca.OP_CALL]
+    return [g.size1_in(0) for g in calls if g.class_name() in ("Newton", "FastNewton")]
+
+
+@pytest.mark.parametrize("method", ["newton", "fast_newton"])
+def test_declared_elementwise_block_is_solved_apart_from_the_coupled_rootfinder(method):
+    """The network (12 coupled unknowns) beside 50 elementwise cubics: the rootfinder sees only the network,
+    and both answers equal the joint rootfinder's and their closed forms."""
+    def system(steps):
+        net = network()
+        return System("both", [*net.components, cubic(steps)], net.connections)
+
+    split = system(6).to_function("split", solver="rootfinder", rootfinder_method=method)
+    joint = system(None).to_function("joint", solver="rootfinder", rootfinder_method=method)
+    assert rootfinder_sizes(split) == [12] and rootfinder_sizes(joint) == [62]
+    a = np.linspace(-40.0, 40.0, 50)
+    for speed in (100.0, 400.0):      # below and above the relief point
+        s, j = split(pump__speed=speed, cubic__a=a), joint(pump__speed=speed, cubic__a=a)
+        np.testing.assert_allclose(s["cubic__x"].full().ravel(), cardano(a), rtol=1e-13, atol=1e-13)
+        assert float(s["pump__dp"]) == pytest.approx(float(j["pump__dp"]), rel=1e-12)
+        assert float(s["pump__dp"]) == pytest.approx(float(exact_dp(np.array(speed))), abs=WIDTHS.pressure)
+        assert float(s["residual_norm"]) < 1e-12
+
+
+def test_derivative_through_the_elementwise_steps_is_the_implicit_one():
+    """dx/da = 1/(3x² + 1) for x³ + x = a (implicit-function theorem), through the unrolled steps."""
+    f = System("s", [cubic(6)]).to_function("f", solver="rootfinder")
+    a = ca.MX.sym("a", 50)
+    x = f(cubic__a=a)["cubic__x"]
+    jac = ca.Function("j", [a], [ca.jacobian(x, a)])
+    av = np.linspace(-40.0, 40.0, 50)
+    xv = cardano(av)
+    d = jac(av).full()
+    np.testing.assert_allclose(np.diag(d), 1.0 / (3.0 * xv**2 + 1.0), rtol=1e-12)
+    assert np.count_nonzero(d - np.diag(np.diag(d))) == 0
+
+
+def test_too_few_declared_steps_show_in_the_residual_norm():
+    f = System("s", [cubic(1)]).to_function("f", solver="rootfinder")
+    assert float(f(cubic__a=np.linspace(-40.0, 40.0, 50))["residual_norm"]) > 1e-3
+
+
+def test_elementwise_declaration_that_is_false_is_refused():
+    with pytest.raises(ModelError, match=r"'cubic__law' is declared elementwise.*other entries"):
+        System("s", [cubic(6, coupling=0.1)]).to_function("f", solver="rootfinder")
+    net = network()
+    pump = net.components[0]
+    pump.equations[-1].newton_steps = 3      # the pump's displacement law shares its unknowns with the network
+    with pytest.raises(ModelError, match=r"'pump__displacement' is declared elementwise.*coupled to the equations"):
+        net.to_function("f", solver="rootfinder")
+    with pytest.raises(ModelError, match="newton_steps = 0"):
+        Component("c").equation(ca.MX(0), name="law", newton_steps=0)

@@ -102,6 +102,15 @@ def test_ocvirk_root_satisfies_eq21_after_four_steps():
                                                              xtol=1e-15), abs=1e-12)
 
 
+def test_declared_ocvirk_steps_reach_machine_precision_over_the_whole_load_range():
+    """The model solves Eq 21 by exactly `OCVIRK_NEWTON_STEPS` steps (declared elementwise): every W in
+    [W_MIN, W_MAX] must then be at machine precision — and one step fewer is not."""
+    W = np.logspace(math.log10(b.W_MIN), math.log10(b.W_MAX), 20001)
+    steps = b.OCVIRK_NEWTON_STEPS
+    assert np.max(np.abs(b.ocvirk_residual(b.solve_ocvirk_v(W, steps), W))) < 1e-13
+    assert np.max(np.abs(b.ocvirk_residual(b.solve_ocvirk_v(W, steps - 1), W))) > 1e-10
+
+
 def test_ocvirk_root_up_to_eps_0999():
     eps_true = np.linspace(1e-4, 0.999, 300)
     eps = b.solve_eccentricity(rhs_printed(eps_true), newton_steps=4)

@@ -163,6 +163,34 @@ def test_unrolled_and_rootfinder_solvers_agree(spec, case):
     np.testing.assert_allclose(other["N_total"], res["N_total"], rtol=1e-12)
 
 
+def test_only_the_oil_circuit_is_left_to_the_rootfinder_and_ocvirk_is_the_numpy_solution(spec, case, model):
+    """The bearings' Ocvirk equations are declared elementwise: solved by their own unrolled steps, equal to
+    `bearings.solve_ocvirk_v`'s, while the rootfinder iterates the 12 oil-circuit unknowns only."""
+    f = model.function
+    calls = [f.instruction_MX(k).which_function() for k in range(f.n_instructions())
+             if f.instruction_id(k) == ca.OP_CALL]
+    assert [g.size1_in(0) for g in calls if g.class_name() == "FastNewton"] == [12]
+    points, traces, _, _ = case
+    g, oil = spec.geometry, spec.lubricant.get_oil()
+    p = points.iloc[1]
+    omega, mu = float(p["speed"]), float(oil.viscosity(p["T_oil"]))
+    loads = main_bearing_loads(g, spec.masses, model.grid.alpha, omega, traces["p_cyl"][1])
+    geo = spec.bearings.resolved(g.bore, g.cylinders)
+    expected = brg.bearing_traces(loads.main_load, mu, omega, **geo.main.kwargs(), law=spec.bearings.friction_law)
+    out = f(speed=p["speed"], fuel=p["fuel"], T_oil=p["T_oil"], T_coolant=p["T_coolant"], p_rail=p["p_rail"],
+            coolant_flow=0.0, p_cyl=traces["p_cyl"][1], p_v2=traces["p_v2"][1], p_v3=traces["p_v3"][1],
+            factors=spec.calibration.vector())
+    np.testing.assert_allclose(out["main_film"].full(), expected.min_film, rtol=1e-13)
+
+
+def test_too_few_declared_ocvirk_steps_are_refused(spec, case, monkeypatch):
+    """The residual norm covers the elementwise blocks too: one Ocvirk step leaves a residual of ~1e-2."""
+    monkeypatch.setattr(brg, "OCVIRK_NEWTON_STEPS", 1)
+    points, traces, _, _ = case
+    with pytest.raises(SolverError, match="not converged"):
+        EngineLossModel(spec, ModelOptions(n_samples=N)).evaluate(points, traces)
+
+
 def test_long_maps_are_evaluated_in_chunks_with_identical_numbers():
     """Chunked evaluation (traces made per chunk, per-point factors split with the points) equals one block."""
     spec = load_engine("tormos2018")

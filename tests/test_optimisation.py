@@ -181,13 +181,14 @@ def test_a_signal_inside_the_one_sweep_callback_stops_the_solve(full, monkeypatc
 
 
 def test_warm_started_sweep_gives_the_rows_of_a_cold_start(full):
-    """The one sweep starts the model's rootfinder (Ocvirk's eccentricity at 180 samples × 9 bearings and the
-    oil circuit) from the last solution instead of its explicit start: 3 K away from that solution the rows and
-    their Jacobian are those of the explicit start, and the solution returned is the rootfinder's."""
+    """The one sweep starts the model's rootfinder (the 12 unknowns of the oil circuit; Ocvirk's eccentricities
+    are unrolled elementwise steps) from the last solution instead of its explicit start: 3 K away from that
+    solution the rows and their Jacobian are those of the explicit start, and the solution returned is the
+    rootfinder's."""
     opt, res = full
     nlp = opt.nlp(opt.model.spec.calibration.vector())
     sweep, start = _warm_started(nlp["x"], ca.MX.sym("p", 0, 1), ca.vertcat(nlp["f"], nlp["g"]))
-    assert sweep.size1_out(2) >= 180 * 9
+    assert sweep.size1_out(2) == 12
     x0, x1 = res.x, res.x + np.array([0.3, 0.05, -0.04])
     _, _, z0 = sweep(x0, [], start(x0, []))
     warm, cold = sweep(x1, [], z0), sweep(x1, [], start(x1, []))
@@ -469,3 +470,11 @@ def test_point_by_point_solve_reports_each_point(two_points):
     assert [line.split()[1] for line in lines[:2]] == ["n2500_l25", "n3500_l50"]
     assert all(line.split()[1] in ("n2500_l25", "n3500_l50") and "iterations" in line for line in lines)
     assert np.isfinite(res.objective)
+
+
+def test_a_single_point_solve_reports_no_point_line(oil_only, oil_result):
+    """One point: its result is the report, no extra "point … (1/1)" progress line."""
+    lines = []
+    res = oil_only.solve(progress=lines.append)
+    assert lines == []
+    assert res.objective == pytest.approx(oil_result.objective, rel=1e-9)

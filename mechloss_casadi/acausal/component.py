@@ -36,11 +36,17 @@ class Symbol:
 
 @dataclass
 class Equation:
-    """Residual ``expr = 0`` (any shape), divided by ``scale`` for solvers."""
+    """Residual ``expr = 0`` (any shape), divided by ``scale`` for solvers.
+
+    ``newton_steps``: declared for an elementwise equation — entry i involves only entry i of one unknown,
+    and that many Newton steps from the unknown's start reach machine precision. The system then solves it
+    on its own by unrolled elementwise steps instead of in the coupled rootfinder (`System.to_function`).
+    """
 
     name: str
     expr: ca.MX
     scale: float = 1.0
+    newton_steps: int | None = None
 
 
 @dataclass
@@ -118,10 +124,16 @@ class Component:
                              nominal=_positive(nominal, f"{name}.nominal"), start=start,
                              lower=lower, upper=upper, description=description)
 
-    def equation(self, residual, *, name: str, scale: float = 1.0) -> None:
-        """Add the residual equation ``residual = 0`` (every entry counts as one scalar equation)."""
+    def equation(self, residual, *, name: str, scale: float = 1.0, newton_steps: int | None = None) -> None:
+        """Add the residual equation ``residual = 0`` (every entry counts as one scalar equation).
+
+        ``newton_steps``: see `Equation` (elementwise equations whose Newton iteration from the start is known
+        to converge in that many steps; checked by the system's ``residual_norm`` like every equation)."""
         check_identifier(name, f"{self.name}: equation")
-        self.equations.append(Equation(name, ca.MX(residual), _positive(scale, f"{name}.scale")))
+        if newton_steps is not None and (isinstance(newton_steps, bool) or not isinstance(newton_steps, int)
+                                         or newton_steps < 1):
+            raise ModelError(f"{self.name}.{name}: newton_steps = {newton_steps!r}: must be an integer >= 1")
+        self.equations.append(Equation(name, ca.MX(residual), _positive(scale, f"{name}.scale"), newton_steps))
 
     def output(self, name: str, expr, *, unit: str = "-", description: str = "") -> ca.MX:
         """Declare an output (explicit expression); returns it as MX."""

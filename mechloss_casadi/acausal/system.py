@@ -7,9 +7,13 @@ p − p_b = 0. Flanges of one node share one speed input; their loss powers sum 
 
 Translation: ``newton_unrolled`` runs a fixed number of Newton steps inside the graph (exact derivatives
 through the solve, code-generatable); if the Jacobian is diagonal (elementwise equations) the step is an
-elementwise division by ∂r_i/∂x_i (one forward sweep), otherwise a linear solve. ``rootfinder`` uses
-``casadi.rootfinder`` ('newton' or 'fast_newton'). Every Function also returns ``residual_norm`` =
-max |scaled residual| at the answer, so callers can refuse a non-converged solve.
+elementwise division by ∂r_i/∂x_i (one forward sweep), otherwise a linear solve. ``rootfinder`` first splits
+the system into its independent blocks (connected components of equations and unknowns in the Jacobian's
+sparsity): a block that is one equation declared elementwise (``Equation.newton_steps``) with a diagonal
+Jacobian is solved by its declared number of unrolled elementwise Newton steps; every other block goes to one
+``casadi.rootfinder`` ('newton' or 'fast_newton'), which then never iterates (nor factorises) the elementwise
+ones. Every Function also returns ``residual_norm`` = max |scaled residual| of every equation at the answer, so
+callers can refuse a non-converged solve.
 """
 
 from __future__ import annotations
@@ -19,6 +23,8 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
 
 from ..errors import ModelError
 from .component import Component, Symbol
@@ -36,11 +42,22 @@ class Unknown:
 
 
 @dataclass(frozen=True)
+class Residual:
+    """One equation's scaled residual vector (in the scaled unknowns ``x``), its name and its declared
+    elementwise Newton steps (`component.Equation.newton_steps`; None for connection equations)."""
+
+    name: str
+    expr: ca.MX
+    newton_steps: int | None = None
+
+
+@dataclass(frozen=True)
 class NlpPieces:
     """Everything an NLP needs from the system (all MX in ``x`` and the input/parameter symbols).
 
     ``x`` is the scaled unknown vector (physical = ``x_nominal * x``), ``x_start`` its start (expression
-    of inputs/parameters), ``lbx``/``ubx`` scaled bounds (±inf if none), ``g`` the scaled residuals (= 0).
+    of inputs/parameters), ``lbx``/``ubx`` scaled bounds (±inf if none), ``g`` the scaled residuals (= 0):
+    the vertcat of ``residuals`` (one per equation, in order); ``x_blocks`` the slice of ``x`` of each unknown.
     """
 
     x: ca.MX
@@ -50,6 +67,8 @@ class NlpPieces:
     lbx: np.ndarray
     ubx: np.ndarray
     g: ca.MX
+    residuals: list[Residual]
+    x_blocks: list[slice]
     inputs: dict[str, ca.MX]
     parameters: dict[str, ca.MX]
     parameter_values: dict[str, np.ndarray]
@@ -160,22 +179,25 @@ class System:
                     unknowns.append(Unknown(f"{p.path}__q", p.q, p.q_nominal, p.q_start, None, None))
                 elif speed_map[id(p)] is p:
                     inputs[f"{p.path}__speed"] = p.speed
-            residuals += [ca.vec(e.expr) / e.scale for e in c.equations]
+            residuals += [Residual(f"{c.name}__{e.name}", ca.vec(e.expr) / e.scale, e.newton_steps)
+                          for e in c.equations]
             outputs.update({f"{c.name}__{o.name}": o.expr for o in c.outputs.values()})
         for node in nodes:
             if isinstance(node[0], FluidPort):
-                residuals += [(p.p - node[0].p) / node[0].p_nominal for p in node[1:]]
-                residuals.append(sum(p.q for p in node) / node[0].q_nominal)
+                residuals += [Residual(f"{p.path}__p", (p.p - node[0].p) / node[0].p_nominal) for p in node[1:]]
+                residuals.append(Residual(f"{node[0].path}__q", sum(p.q for p in node) / node[0].q_nominal))
             else:
                 outputs[f"{node[0].path}__power"] = sum(f.power for f in node)
         for p in open_ports:
             if isinstance(p, FluidPort):
-                residuals.append((p.p - p.boundary_pressure) / p.p_nominal)
+                residuals.append(Residual(f"{p.path}__p", (p.p - p.boundary_pressure) / p.p_nominal))
             else:
                 outputs[f"{p.path}__power"] = p.power
         names = list(outputs)
-        flat = sub(residuals + [outputs[k] for k in names])
-        residuals, outputs = flat[: len(residuals)], dict(zip(names, flat[len(residuals):], strict=True))
+        flat = sub([r.expr for r in residuals] + [outputs[k] for k in names])
+        residuals = [Residual(r.name, e, r.newton_steps)
+                     for r, e in zip(residuals, flat[:len(residuals)], strict=True)]
+        outputs = dict(zip(names, flat[len(residuals):], strict=True))
         return inputs, params, unknowns, residuals, outputs, sub
 
     def nlp_pieces(self) -> NlpPieces:
@@ -183,7 +205,7 @@ class System:
         inputs, params, unknowns, residuals, outputs, sub = self._flatten()
         n = sum(u.sym.numel() for u in unknowns)
         x = ca.MX.sym("x", n)
-        reps, starts, lo, up, nom, xnames, off = [], [], [], [], [], [], 0
+        reps, starts, lo, up, nom, xnames, blocks, off = [], [], [], [], [], [], [], 0
         for u in unknowns:
             k = u.sym.numel()
             reps.append(u.nominal * ca.reshape(x[off:off + k], *u.sym.shape))
@@ -192,20 +214,24 @@ class System:
             up += [np.inf if u.upper is None else u.upper / u.nominal] * k
             nom += [u.nominal] * k
             xnames += [u.name] if k == 1 else [f"{u.name}[{i}]" for i in range(k)]
+            blocks.append(slice(off, off + k))
             off += k
         syms = [u.sym for u in unknowns]
         x_start = ca.vertcat(*sub(starts)) if starts else ca.MX(0, 1)
         given = {a.name() for a in [*inputs.values(), *(p.sym for p in params.values())]}
         self._no_free(x_start, given, "start values", "a start may use inputs and parameters only")
-        g = ca.vertcat(*residuals) if residuals else ca.MX(0, 1)
+        g = ca.vertcat(*(r.expr for r in residuals)) if residuals else ca.MX(0, 1)
         self._no_free(ca.vertcat(g, *[ca.vec(o) for o in outputs.values()]), given | {s.name() for s in syms},
                       "equations/outputs", "is a component missing from the system?")
-        flat = ca.substitute([g, *outputs.values()], syms, reps) if syms else [g, *outputs.values()]
+        flat = [*(r.expr for r in residuals), *outputs.values()]
+        flat = ca.substitute(flat, syms, reps) if syms else flat
+        scaled = [Residual(r.name, e, r.newton_steps) for r, e in zip(residuals, flat[:len(residuals)], strict=True)]
         return NlpPieces(x=x, x_names=xnames, x_nominal=np.array(nom), x_start=x_start, lbx=np.array(lo),
-                         ubx=np.array(up), g=flat[0], inputs=inputs,
+                         ubx=np.array(up), g=ca.vertcat(*(r.expr for r in scaled)) if scaled else ca.MX(0, 1),
+                         residuals=scaled, x_blocks=blocks, inputs=inputs,
                          parameters={k: p.sym for k, p in params.items()},
                          parameter_values={k: p.value for k, p in params.items()},
-                         outputs=dict(zip(outputs, flat[1:], strict=True)))
+                         outputs=dict(zip(outputs, flat[len(residuals):], strict=True)))
 
     def _no_free(self, expr: ca.MX, allowed: set[str], what: str, hint: str) -> None:
         free = sorted({v.name() for v in ca.symvar(expr)} - allowed)
@@ -237,8 +263,11 @@ class System:
                                  f"{ca.sprank(sp)} < {n} unknowns (an equation does not involve the unknowns "
                                  f"it should determine)")
             res = ca.Function(f"{name}_residual", [x, *ins], [g])
-            x_sol = self._solve(name, res, g, x, sp, ins, pieces.x_start, solver, newton_steps,
-                                rootfinder_method, tol, max_iter)
+            if solver == "rootfinder":
+                x_sol = self._solve_blocks(name, pieces, sp, ins, rootfinder_method, tol, max_iter)
+            else:
+                x_sol = self._solve(name, res, g, x, sp, ins, pieces.x_start, solver, newton_steps,
+                                    rootfinder_method, tol, max_iter)
             norm = ca.mmax(ca.fabs(res(x_sol, *ins)))
         else:
             x_sol, norm = x, ca.MX(0.0)
@@ -253,20 +282,86 @@ class System:
 
     @staticmethod
     def _solve(name, res, g, x, sp, ins, x0, solver, steps, method, tol, max_iter):
-        if solver == "newton_unrolled":
-            if not (isinstance(steps, int) and steps >= 1):
-                raise ModelError(f"newton_steps = {steps!r}: must be an integer >= 1")
-            # elementwise equations (diagonal Jacobian): dr_i/dx_i from one forward sweep, no linear solve
-            diagonal = sp.is_diag()
-            step = g / ca.jtimes(g, x, ca.DM.ones(x.numel())) if diagonal else ca.solve(ca.jacobian(g, x), g)
-            newton = ca.Function(f"{name}_newton_step", [x, *ins], [x - step])
-            for _ in range(steps):
-                x0 = newton(x0, *ins)
-            return x0
-        if solver == "rootfinder":
-            if method not in ("newton", "fast_newton"):
-                raise ModelError(f"rootfinder_method = {method!r}: must be 'newton' or 'fast_newton'")
+        if solver != "newton_unrolled":
+            raise ModelError(f"solver = {solver!r}: must be 'newton_unrolled' or 'rootfinder'")
+        if not (isinstance(steps, int) and steps >= 1):
+            raise ModelError(f"newton_steps = {steps!r}: must be an integer >= 1")
+        # elementwise equations (diagonal Jacobian): dr_i/dx_i from one forward sweep, no linear solve
+        diagonal = sp.is_diag()
+        step = g / ca.jtimes(g, x, ca.DM.ones(x.numel())) if diagonal else ca.solve(ca.jacobian(g, x), g)
+        newton = ca.Function(f"{name}_newton_step", [x, *ins], [x - step])
+        for _ in range(steps):
+            x0 = newton(x0, *ins)
+        return x0
+
+    @staticmethod
+    def _solve_blocks(name, pieces: NlpPieces, sp: ca.Sparsity, ins, method, tol, max_iter) -> ca.MX:
+        """The unknowns (scaled) at the solution: declared elementwise blocks by their unrolled Newton steps,
+        the rest by one rootfinder (see the module docstring)."""
+        if method not in ("newton", "fast_newton"):
+            raise ModelError(f"rootfinder_method = {method!r}: must be 'newton' or 'fast_newton'")
+        x, blocks, residuals = pieces.x, pieces.x_blocks, pieces.residuals
+        solved: dict[int, ca.MX] = {}
+        coupled: list[tuple[list[int], list[int]]] = []
+        for eqs, unknowns in independent_blocks(sp, residuals, blocks):
+            declared = [residuals[i] for i in eqs if residuals[i].newton_steps is not None]
+            if not declared:
+                coupled.append((eqs, unknowns))
+                continue
+            r = declared[0]
+            if len(eqs) > 1 or len(unknowns) > 1:
+                others = [residuals[i].name for i in eqs if residuals[i] is not r]
+                raise ModelError(f"equation {r.name!r} is declared elementwise (newton_steps) but is coupled "
+                                 f"to the equations {others} through the unknowns "
+                                 f"{[pieces.x_names[blocks[j].start] for j in unknowns]}")
+            j = unknowns[0]
+            xj = ca.MX.sym(f"{name}_x{j}", blocks[j].stop - blocks[j].start)
+            expr = _restricted(r.expr, x, {j: xj}, blocks)
+            if not ca.jacobian_sparsity(expr, xj).is_diag():
+                raise ModelError(f"equation {r.name!r} is declared elementwise (newton_steps) but entry i "
+                                 f"involves other entries of its unknown than entry i")
+            step = ca.Function(f"{name}_newton_step{j}", [xj, *ins],
+                               [xj - expr / ca.jtimes(expr, xj, ca.DM.ones(xj.numel()))])
+            value = pieces.x_start[blocks[j]]
+            for _ in range(r.newton_steps):   # inlined: derivatives see one flat graph
+                value = step.call([value, *ins], True, False)[0]
+            solved[j] = value
+        if coupled:
+            eqs = sorted(i for e, _ in coupled for i in e)
+            unknowns = sorted(j for _, u in coupled for j in u)
+            sizes = [blocks[j].stop - blocks[j].start for j in unknowns]
+            xc = ca.MX.sym(f"{name}_xc", sum(sizes))
+            parts = dict(zip(unknowns, ca.vertsplit(xc, np.cumsum([0, *sizes]).tolist()), strict=True))
+            expr = _restricted(ca.vertcat(*(residuals[i].expr for i in eqs)), x, parts, blocks)
+            residual = ca.Function(f"{name}_residual_coupled", [xc, *ins], [expr])
             # a failed solve is reported through the residual_norm output, never raised mid-map
             opts = {"abstol": tol, "max_iter": max_iter, "error_on_fail": False}
-            return ca.rootfinder(f"{name}_rootfinder", method, res, opts)(x0, *ins)
-        raise ModelError(f"solver = {solver!r}: must be 'newton_unrolled' or 'rootfinder'")
+            start = ca.vertcat(*(pieces.x_start[blocks[j]] for j in unknowns))
+            answer = ca.rootfinder(f"{name}_rootfinder", method, residual, opts)(start, *ins)
+            solved |= dict(zip(unknowns, ca.vertsplit(answer, np.cumsum([0, *sizes]).tolist()), strict=True))
+        return ca.vertcat(*(solved[j] for j in range(len(blocks))))
+
+
+def independent_blocks(sp: ca.Sparsity, residuals: list[Residual],
+                       blocks: list[slice]) -> list[tuple[list[int], list[int]]]:
+    """The system's independent blocks: connected components of the graph of equations and unknowns in the
+    Jacobian sparsity ``sp`` (rows in ``residuals`` order, columns in ``blocks``), as (equation indices,
+    unknown indices) pairs, in order of their first equation."""
+    n_eq = len(residuals)
+    eq_of_row = np.repeat(np.arange(n_eq), [r.expr.numel() for r in residuals])
+    x_of_col = np.repeat(np.arange(len(blocks)), [b.stop - b.start for b in blocks])
+    rows, cols = np.array(sp.row(), dtype=int), np.array(sp.get_col(), dtype=int)
+    edges = np.unique(np.stack([eq_of_row[rows], n_eq + x_of_col[cols]]), axis=1)
+    size = n_eq + len(blocks)
+    graph = coo_matrix((np.ones(edges.shape[1]), (edges[0], edges[1])), shape=(size, size))
+    _, label = connected_components(graph, directed=False)
+    order = list(dict.fromkeys(label[:n_eq]))
+    return [([i for i in range(n_eq) if label[i] == c], [j for j in range(len(blocks)) if label[n_eq + j] == c])
+            for c in order]
+
+
+def _restricted(expr: ca.MX, x: ca.MX, parts: dict[int, ca.MX], blocks: list[slice]) -> ca.MX:
+    """``expr`` with the unknown blocks ``parts`` (index → symbol) in place of their slices of ``x``; the other
+    blocks, which ``expr`` does not depend on, become zeros."""
+    return ca.substitute(expr, x, ca.vertcat(*(parts.get(j, ca.MX.zeros(b.stop - b.start))
+                                               for j, b in enumerate(blocks))))

@@ -46,6 +46,9 @@ OCVIRK_K = 16.0 / math.pi**2 - 1.0
 #: (ε = 1 − 4e-7, h_min = 4e-7·c: far beyond metal contact), so ε, h_min and the friction stay finite
 W_MIN = 1e-12
 W_MAX = 1e12
+#: Newton steps on [T18 Eq. 21] (`ocvirk_residual` from `ocvirk_start`) that reach machine precision for every W
+#: in [W_MIN, W_MAX]: the largest residual is 9e-8 after 3 steps, 1e-14 after 4 (tests/test_bearings.py)
+OCVIRK_NEWTON_STEPS = 4
 FRICTION_LAWS = ("eqs18_19", "eq20_literal")
 #: largest relative clearance c/r of a fluid-film journal bearing (beyond, not one)
 MAX_CLEARANCE_RATIO = 0.02
@@ -285,7 +288,7 @@ def ocvirk_start(W: Array) -> Array:
     return xp.log(0.25 * xp.log1p(4.0 * Wr**2 / math.pi**2))
 
 
-def solve_ocvirk_v(W: Array, newton_steps: int = 4) -> Array:
+def solve_ocvirk_v(W: Array, newton_steps: int = OCVIRK_NEWTON_STEPS) -> Array:
     """v = log(−log(1 − ε²)) solving [T18 Eq. 21] for load number W by unrolled Newton steps, elementwise."""
     if isinstance(newton_steps, bool) or not isinstance(newton_steps, int) or newton_steps < 0:
         raise SpecError(f"newton_steps = {newton_steps!r}: must be a non-negative integer")
@@ -299,7 +302,7 @@ def solve_ocvirk_v(W: Array, newton_steps: int = 4) -> Array:
     return v
 
 
-def solve_eccentricity(W: Array, newton_steps: int = 4) -> Array:
+def solve_eccentricity(W: Array, newton_steps: int = OCVIRK_NEWTON_STEPS) -> Array:
     """Ocvirk equilibrium eccentricity ratio ε(W) ∈ (0, 1) [T18 Eq. 21]; see `solve_ocvirk_v`."""
     return eccentricity_from_v(solve_ocvirk_v(W, newton_steps))
 
@@ -397,7 +400,7 @@ class BearingPower:
 
 
 def bearing_traces(load: Array, mu: Array, omega: Array, diameter: Array, length: Array, clearance: Array,
-                   law: str = "eqs18_19", newton_steps: int = 4) -> BearingTraces:
+                   law: str = "eqs18_19", newton_steps: int = OCVIRK_NEWTON_STEPS) -> BearingTraces:
     """Per-angle ε, h_min, φ, friction force and power of bearings under ``load`` (n,) or (n, k) [N].
 
     ``load``: load magnitude, e.g. ``crank_pin_load`` / ``main_load`` of `engine.dynamics` (mains shared
@@ -432,7 +435,7 @@ def _column_extrema(x) -> tuple[Array, Array]:
 
 def bearing_power(load: Array, mu: Array, omega: Array, diameter: Array, length: Array, clearance: Array,
                   grid: CycleGrid, law: str = "eqs18_19", eps_max: float = 0.95,
-                  newton_steps: int = 4) -> BearingPower:
+                  newton_steps: int = OCVIRK_NEWTON_STEPS) -> BearingPower:
     """Cycle-averaged friction power (1/Θ)∮ F_fr·ω_rel·D/2 dα [W] per bearing and in total [T18 Eq. 23].
 
     Inputs as in `bearing_traces`; traces must have ``grid.n_samples`` rows. Heavy loads at low viscosity
@@ -471,7 +474,8 @@ def bearing_component(section: Bearings, grid: CycleGrid, bore: float, mu: Array
     """Rod and main bearings with Ocvirk's eccentricity as implicit equations [T18 Eqs. 18–23].
 
     Flange ``shaft`` (its speed is the crank speed ω); per kind (``rod``, ``main``) the unknown
-    v = log(−log(1 − ε²)) per sample and bearing, the residual of [T18 Eq. 21] (`ocvirk_residual`) and the
+    v = log(−log(1 − ε²)) per sample and bearing, the residual of [T18 Eq. 21] (`ocvirk_residual`; elementwise,
+    declared solved by `OCVIRK_NEWTON_STEPS` Newton steps from `ocvirk_start`) and the
     output ``<kind>_film`` h_min traces [m]; output ``power`` [W] = N_fr,bear. mu [Pa·s]; loads (n, z) rod and
     (n, throws + 1) main [N] and the rod angular velocity (n, z) [rad/s] are symbols of the mechanism; bore [m].
     """
@@ -486,7 +490,8 @@ def bearing_component(section: Bearings, grid: CycleGrid, bore: float, mu: Array
         W = load_number(load, mu, speed, **g.kwargs())
         v = c.variable(f"{kind}_v", load.shape, nominal=1.0, start=ocvirk_start(W),
                        description="v = log(-log(1 - eps^2)) of Ocvirk's eccentricity")
-        c.equation(ocvirk_residual(v, W), name=f"{kind}_ocvirk")              # [T18 Eq. 21]
+        c.equation(ocvirk_residual(v, W), name=f"{kind}_ocvirk",                # [T18 Eq. 21]
+                   newton_steps=OCVIRK_NEWTON_STEPS)
         traces = traces_at_eccentricity(eccentricity_from_v(v), W, load, mu, speed, **g.kwargs(),
                                         law=section.friction_law)
         total = total + cycle_power(traces, grid, section.eps_max).total
