@@ -19,7 +19,7 @@ callers can refuse a non-converged solve.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import casadi as ca
 import numpy as np
@@ -195,8 +195,7 @@ class System:
                 outputs[f"{p.path}__power"] = p.power
         names = list(outputs)
         flat = sub([r.expr for r in residuals] + [outputs[k] for k in names])
-        residuals = [Residual(r.name, e, r.newton_steps)
-                     for r, e in zip(residuals, flat[:len(residuals)], strict=True)]
+        residuals = [replace(r, expr=e) for r, e in zip(residuals, flat[:len(residuals)], strict=True)]
         outputs = dict(zip(names, flat[len(residuals):], strict=True))
         return inputs, params, unknowns, residuals, outputs, sub
 
@@ -225,7 +224,7 @@ class System:
                       "equations/outputs", "is a component missing from the system?")
         flat = [*(r.expr for r in residuals), *outputs.values()]
         flat = ca.substitute(flat, syms, reps) if syms else flat
-        scaled = [Residual(r.name, e, r.newton_steps) for r, e in zip(residuals, flat[:len(residuals)], strict=True)]
+        scaled = [replace(r, expr=e) for r, e in zip(residuals, flat[:len(residuals)], strict=True)]
         return NlpPieces(x=x, x_names=xnames, x_nominal=np.array(nom), x_start=x_start, lbx=np.array(lo),
                          ubx=np.array(up), g=ca.vertcat(*(r.expr for r in scaled)) if scaled else ca.MX(0, 1),
                          residuals=scaled, x_blocks=blocks, inputs=inputs,
@@ -266,8 +265,7 @@ class System:
             if solver == "rootfinder":
                 x_sol = self._solve_blocks(name, pieces, sp, ins, rootfinder_method, tol, max_iter)
             else:
-                x_sol = self._solve(name, res, g, x, sp, ins, pieces.x_start, solver, newton_steps,
-                                    rootfinder_method, tol, max_iter)
+                x_sol = self._solve_unrolled(name, g, x, sp, ins, pieces.x_start, solver, newton_steps)
             norm = ca.mmax(ca.fabs(res(x_sol, *ins)))
         else:
             x_sol, norm = x, ca.MX(0.0)
@@ -281,7 +279,8 @@ class System:
                            {"default_in": defaults})
 
     @staticmethod
-    def _solve(name, res, g, x, sp, ins, x0, solver, steps, method, tol, max_iter):
+    def _solve_unrolled(name, g, x, sp, ins, x0, solver, steps) -> ca.MX:
+        """The unknowns (scaled) after ``steps`` Newton steps of the whole system from ``x0``."""
         if solver != "newton_unrolled":
             raise ModelError(f"solver = {solver!r}: must be 'newton_unrolled' or 'rootfinder'")
         if not (isinstance(steps, int) and steps >= 1):
