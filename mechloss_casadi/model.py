@@ -114,7 +114,8 @@ class EngineLossModel:
         """``free``: TOML key paths of engine parameters that become the ``params`` input (SI values, in
         this order) of ``cycle_losses`` instead of constants; see `parameters.inventory`. ``compiled``:
         "auto" (default; off with ``MECHLOSS_COMPILED=0``), True or False — whether evaluation and the NLPs
-        run ``cycle_losses`` as cached generated C (`compiled`, built on first use) or in CasADi's VM."""
+        run ``cycle_losses`` as cached generated C (`compiled`, built on first use) or in CasADi's VM, and the
+        blow-by labyrinth cycle of `complete_traces` as generated C or a numpy loop."""
         self._build(spec, options, free)
         idle = self._inactive()
         if idle:
@@ -392,7 +393,7 @@ class EngineLossModel:
 
     def complete_traces(self, points: pd.DataFrame, traces: dict | None) -> dict[str, np.ndarray]:
         """Check given traces (points, n, z) and fill what is missing (synthetic p_cyl, blow-by p_v2/p_v3)."""
-        return engine_traces.complete_traces(self.spec, self.grid, points, traces)
+        return engine_traces.complete_traces(self.spec, self.grid, points, traces, self.compiled)
 
     def _table(self, points: pd.DataFrame, out: dict) -> pd.DataFrame:
         """The points with one column per output (built at once: one frame, not a column insert each)."""

@@ -189,7 +189,7 @@ def test_cylinders_with_one_own_frame_trace_share_a_solution_shifted_to_each_cyl
     p_cyl = tr.synthetic_traces(spec, grid, points)["p_cyl"]
     columns = []
     original = bb.inter_ring_pressures
-    monkeypatch.setattr(tr, "inter_ring_pressures", lambda *a: columns.append(a[2].shape[1]) or original(*a))
+    monkeypatch.setattr(tr, "inter_ring_pressures", lambda *a, **k: columns.append(a[2].shape[1]) or original(*a, **k))
     tr.clear_interring_cache()
     shared = tr.interring_traces(spec, grid, p_cyl, points["speed"])
     assert columns == [2]                                       # one column per point, not 2 × 4
@@ -268,3 +268,38 @@ def test_labyrinth_cycle_falls_back_to_numpy_without_a_compiler_or_when_a_build_
     with pytest.warns(RuntimeWarning, match="blow-by cycle runs as a numpy loop"):
         assert bb._compiled_cycle(BB, PACK, grid) is None
     bb._compiled_cycle.cache_clear()
+
+
+@pytest.mark.parametrize("mode", [False, True])
+def test_the_model_compiled_setting_governs_the_blowby_cycle(monkeypatch, mode):
+    """`EngineLossModel(compiled=False)` runs no compiler for its blow-by traces, even with the switch on;
+    `compiled=True` refuses to fall back to numpy when no compiler works."""
+    from mechloss_casadi import EngineLossModel, ModelOptions, load_engine
+    from mechloss_casadi.engine import traces as tr
+    from mechloss_casadi.errors import CompilerError
+    from mechloss_casadi.points import reference_map
+
+    monkeypatch.setenv(cm.SWITCH_ENV, "1")
+    bb._compiled_cycle.cache_clear()
+    tr.clear_interring_cache()
+    built = []
+
+    def no_build(*args, **_kwargs):
+        built.append(args)
+        raise CompilerError("no build in this test")
+
+    monkeypatch.setattr(cm, "compiled_function", no_build)
+    monkeypatch.setattr(cm, "compiler", lambda: None if mode else "/usr/bin/cc")
+    spec = load_engine("tormos2018")
+    model = EngineLossModel(spec, ModelOptions(n_samples=36), compiled=mode)
+    points = reference_map(spec).iloc[:1]
+    try:
+        if mode:
+            with pytest.raises(CompilerError, match="blow-by cycle"):
+                model.complete_traces(points, None)
+        else:
+            traces = model.complete_traces(points, None)
+            assert np.all(np.isfinite(traces["p_v2"])) and built == []
+    finally:
+        bb._compiled_cycle.cache_clear()
+        tr.clear_interring_cache()

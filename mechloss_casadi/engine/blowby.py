@@ -147,12 +147,13 @@ class BlowByResult:
 
 
 def inter_ring_pressures(blowby: BlowBy, pack: PistonPack, p_cyl, omega, grid: CycleGrid,
-                         tol: float = 1e-8, max_iterations: int = 20) -> BlowByResult:
+                         tol: float = 1e-8, max_iterations: int = 20, compiled: str | bool = "auto") -> BlowByResult:
     """Inter-ring pressures p_v2, p_v3 and blow-by from a cylinder-pressure trace (periodic steady state).
 
     p_cyl [Pa] absolute, shape (n,) or (n, z) on ``grid``; omega crank speed [rad/s], a scalar or one per
     column (so several operating points can be stacked as columns); ``tol``: periodicity of the start
-    pressures relative to each column's max p_cyl. Raises `SolverError` if shooting does not converge.
+    pressures relative to each column's max p_cyl; ``compiled``: whether the cycle runs as generated C ("auto",
+    True, False, as `EngineLossModel`'s; see `_compiled_cycle`). Raises `SolverError` if shooting does not converge.
     """
     p = _check_trace(p_cyl, grid)
     n, z = p.shape
@@ -170,7 +171,7 @@ def inter_ring_pressures(blowby: BlowBy, pack: PistonPack, p_cyl, omega, grid: C
     traces, masses = [np.empty((n, z)) for _ in range(3)], np.empty((3, z))
     cycles = 0
     for _ in range(max_iterations):
-        end, cycle_traces, masses[:, todo] = _cycle(blowby, pack, p[:, todo], w[todo], grid, x[:, todo])
+        end, cycle_traces, masses[:, todo] = _cycle(blowby, pack, p[:, todo], w[todo], grid, x[:, todo], compiled)
         cycles += 1
         for whole, part in zip(traces, cycle_traces, strict=True):
             whole[:, todo] = part
@@ -243,29 +244,36 @@ def _gap_columns(blowby: BlowBy, pack: PistonPack, k: int) -> np.ndarray:
 
 
 @functools.lru_cache(maxsize=8)
-def _compiled_cycle(blowby: BlowBy, pack: PistonPack, grid: CycleGrid) -> ZeroCopy | None:
+def _compiled_cycle(blowby: BlowBy, pack: PistonPack, grid: CycleGrid, mode: str | bool = "auto") -> ZeroCopy | None:
     """One cycle of `CYCLE_BLOCK` columns as generated C (`compiled`): start (5, K), cylinder pressure at the
     step starts and ends and 1/ω per step (1, n·K each, step-major) → the states after each step (5, n·K).
-    None where the compiled path is off or no compiler works (the numpy loop runs instead)."""
+    None where ``mode`` turns the compiled path off (False, or "auto" with ``MECHLOSS_COMPILED=0``) or no compiler
+    works (the numpy loop runs instead); ``mode=True`` raises `CompilerError` then."""
     k = CYCLE_BLOCK
     y, pa, pb, w = ca.MX.sym("y", 5, k), ca.MX.sym("pa", 1, k), ca.MX.sym("pb", 1, k), ca.MX.sym("w", 1, k)
     area = ca.DM(_gap_columns(blowby, pack, k))
     step = ca.Function("labyrinth_step", [y, pa, pb, w],
                        [_rk4_step(blowby, y, pa, pb, _gains(blowby, w), area, grid.step)])
     cycle = step.mapaccum("labyrinth_cycle", grid.n_samples)
-    cc = compiled.compiler() if compiled.wanted("auto") else None
-    if cc is None:              # switched off, or no compiler (the model's own fallback says so)
+    if not compiled.wanted(mode):
+        return None
+    cc = compiled.compiler()
+    if cc is None and mode is True:
+        raise CompilerError("no C compiler found ($CC, gcc or cc on PATH) for the blow-by cycle")
+    if cc is None:              # the model's own fallback says so
         return None
     try:
         return ZeroCopy(compiled.compiled_function(cycle, cc))
     except CompilerError as err:
+        if mode is True:
+            raise
         warnings.warn(f"mechloss_casadi: {err}; the blow-by cycle runs as a numpy loop (slower, same numbers)",
                       RuntimeWarning, stacklevel=2)
         return None
 
 
 def _cycle(blowby: BlowBy, pack: PistonPack, p: np.ndarray, omega: np.ndarray, grid: CycleGrid,
-           start: np.ndarray):
+           start: np.ndarray, compiled: str | bool = "auto"):
     """One cycle from the start pressures ``start`` (2, k) for the k columns of ``p`` (n, k), classical RK4
     in crank angle at the grid step (p_cyl linear in between), ``omega`` (k,) [rad/s].
 
@@ -273,7 +281,7 @@ def _cycle(blowby: BlowBy, pack: PistonPack, p: np.ndarray, omega: np.ndarray, g
     """
     n, k = p.shape
     y0 = np.vstack([start, np.zeros((3, k))])
-    fast = _compiled_cycle(blowby, pack, grid)
+    fast = _compiled_cycle(blowby, pack, grid, compiled)
     if fast is None:
         y, history = y0, np.empty((n, 2, k))
         gains, area = _gains(blowby, (1.0 / omega)[None, :]), _gap_columns(blowby, pack, k)

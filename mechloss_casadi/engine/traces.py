@@ -48,11 +48,13 @@ _INTERRING_CACHE: OrderedDict[tuple, tuple[np.ndarray, np.ndarray, float]] = Ord
 INTERRING_CACHE_SIZE = 512
 
 
-def interring_traces(spec: EngineSpec, grid: CycleGrid, p_cyl: np.ndarray, speeds) -> dict[str, np.ndarray]:
+def interring_traces(spec: EngineSpec, grid: CycleGrid, p_cyl: np.ndarray, speeds,
+                     compiled: str | bool = "auto") -> dict[str, np.ndarray]:
     """Inter-ring pressures p_v2, p_v3 (points, n, z) [Pa] from the blow-by labyrinth of `engine.blowby`, and
     the blow-by volume flow per point [m³/s] at crankcase conditions. Points solved before (same ring pack,
     labyrinth, grid, trace and speed, bit for bit) come from a bounded cache; the others are solved in one
-    vectorised call (one column per point and cylinder)."""
+    vectorised call (one column per point and cylinder). ``compiled``: whether the labyrinth cycle runs as
+    generated C ("auto", True, False: `EngineLossModel.compiled`; the same numbers to 1e-15 either way)."""
     p_cyl = np.asarray(p_cyl, dtype=float)
     speeds = np.asarray(speeds, dtype=float).reshape(-1)
     head = (hash(spec.piston), hash(spec.blowby), grid.n_samples, grid.strokes)
@@ -60,7 +62,7 @@ def interring_traces(spec: EngineSpec, grid: CycleGrid, p_cyl: np.ndarray, speed
             for i in range(len(speeds))]
     todo = [i for i, key in enumerate(keys) if key not in _INTERRING_CACHE]
     if todo:
-        fresh = _solve_interring(spec, grid, p_cyl[todo], speeds[todo])
+        fresh = _solve_interring(spec, grid, p_cyl[todo], speeds[todo], compiled)
         for j, i in enumerate(todo):
             _INTERRING_CACHE[keys[i]] = (fresh["p_v2"][j], fresh["p_v3"][j], float(fresh["blowby"][j]))
             while len(_INTERRING_CACHE) > INTERRING_CACHE_SIZE:
@@ -77,7 +79,8 @@ def clear_interring_cache() -> None:
     _INTERRING_CACHE.clear()
 
 
-def _solve_interring(spec: EngineSpec, grid: CycleGrid, p_cyl: np.ndarray, speeds) -> dict[str, np.ndarray]:
+def _solve_interring(spec: EngineSpec, grid: CycleGrid, p_cyl: np.ndarray, speeds,
+                     compiled: str | bool = "auto") -> dict[str, np.ndarray]:
     """Inter-ring traces of engine-frame p_cyl (points, n, z): one shooting column per distinct trace in its
     cylinder's own frame and speed. The labyrinth is shift-invariant on the grid (RK4 at the grid step, p_cyl
     linear between samples), so cylinders whose own-frame traces are equal — every cylinder of a synthetic
@@ -87,7 +90,7 @@ def _solve_interring(spec: EngineSpec, grid: CycleGrid, p_cyl: np.ndarray, speed
     own = np.moveaxis(grid.own_frame(p_cyl, angles), 0, 1).reshape(n, m * z)
     keys = np.vstack([own, np.repeat(np.asarray(speeds, dtype=float), z)])
     distinct, index = np.unique(keys, axis=1, return_inverse=True)
-    result = inter_ring_pressures(spec.blowby, spec.piston, distinct[:n], distinct[n], grid)
+    result = inter_ring_pressures(spec.blowby, spec.piston, distinct[:n], distinct[n], grid, compiled=compiled)
 
     def back(columns):
         return grid.own_frame(np.moveaxis(np.asarray(columns)[:, index.ravel()].reshape(n, m, z), 1, 0), angles,
@@ -99,9 +102,10 @@ def _solve_interring(spec: EngineSpec, grid: CycleGrid, p_cyl: np.ndarray, speed
     return {"p_v2": back(result.p_v2), "p_v3": back(result.p_v3), "blowby": blowby}
 
 
-def complete_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame,
-                    traces: dict | None) -> dict[str, np.ndarray]:
-    """Check given traces (points, n, z) [Pa] and fill what is missing (synthetic p_cyl, blow-by p_v2/p_v3)."""
+def complete_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame, traces: dict | None,
+                    compiled: str | bool = "auto") -> dict[str, np.ndarray]:
+    """Check given traces (points, n, z) [Pa] and fill what is missing (synthetic p_cyl, blow-by p_v2/p_v3;
+    ``compiled`` as `interring_traces`)."""
     m, n, z = len(points), grid.n_samples, spec.geometry.cylinders
     traces = dict(traces or {})
     if "p_cyl" not in traces:
@@ -120,5 +124,5 @@ def complete_traces(spec: EngineSpec, grid: CycleGrid, points: pd.DataFrame,
                             f"non-positive pressure")
         traces[name] = arr
     if "p_v2" not in traces or "p_v3" not in traces:
-        traces.update(interring_traces(spec, grid, traces["p_cyl"], points["speed"]))
+        traces.update(interring_traces(spec, grid, traces["p_cyl"], points["speed"], compiled))
     return traces
