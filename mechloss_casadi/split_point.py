@@ -64,8 +64,9 @@ class SplitPlan:
     """Two half Functions, the combination Function and how their outputs make ``f``'s outputs.
 
     ``halves[h]`` outputs ``raw_rows[h]`` (the rows of ``raw`` it computes, stacked, as its first output) and
-    then the leaf outputs ``leaves[h]`` by name; ``combination`` takes the inputs it reads and ``raw``;
-    ``costs`` are the halves' estimated costs and ``total`` that of ``f`` [element operations]."""
+    then the leaf outputs ``leaves[h]`` by name, the cheaper half first (`SplitPoint` runs it on the worker);
+    ``combination`` takes the inputs it reads and ``raw``; ``costs`` are the halves' estimated costs and
+    ``total`` that of ``f`` [element operations]."""
 
     halves: tuple[ca.Function, ca.Function]
     raw_rows: tuple[tuple[int, ...], tuple[int, ...]]
@@ -94,6 +95,8 @@ def split_plan(f: ca.Function) -> SplitPlan | None:
     ones = _balanced(weights, masks, len(leaves))
     halves = [[i for i in range(len(leaves)) if (ones >> i) & 1 == h] for h in (0, 1)]
     costs = tuple(_cost_of(weights, masks, sum(1 << i for i in half)) for half in halves)
+    if costs[0] > costs[1]:   # half 0, the worker's, starts a thread wake-up later: the cheaper one
+        halves, costs = halves[::-1], costs[::-1]
     combination = _function_of_used(f"{f.name()}_combined", f, [*syms, raw_in], [derived[n] for n in combined],
                                     combined)
     total = float(weights.sum())

@@ -79,7 +79,7 @@ def test_plan_covers_every_output_once(vm_models, name):
     combined = plan.combination.name_out()
     assert sorted([*leaves, *combined, "raw"]) == sorted(f.name_out())
     assert "residual_norm" in leaves and "raw" in plan.combination.name_in()
-    assert max(plan.costs) <= sp.MAX_SHARE * plan.total and min(plan.costs) > 0.0
+    assert plan.costs[1] <= sp.MAX_SHARE * plan.total and 0.0 < plan.costs[0] <= plan.costs[1]
 
 
 def test_compiled_two_threads_give_the_single_call(compiled_model):
@@ -113,8 +113,8 @@ def _toy_args(shift: float = 0.0) -> dict:
 def test_toy_split_equals_the_function():
     f = _toy()
     plan = sp.split_plan(f)
-    assert plan.raw_rows == ((1,), (0, 2)) and plan.leaves == (("trace",), ())
-    assert plan.halves[0].name_in() == ["y"] and plan.halves[1].name_in() == ["x"]
+    assert plan.raw_rows == ((0, 2), (1,)) and plan.leaves == ((), ("trace",))     # the cheaper half first
+    assert plan.halves[0].name_in() == ["x"] and plan.halves[1].name_in() == ["y"]
     _assert_same(ZeroCopy(f)(**_toy_args()), sp.SplitPoint(f, plan, False)(**_toy_args()))
 
 
