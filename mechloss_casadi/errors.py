@@ -36,3 +36,10 @@ class OutputError(MechlossError, OSError):
 
 class MissingExtraError(MechlossError, ImportError):
     """An optional feature's package is not installed; the message names the extra to install."""
+
+
+def check_count(value: object, what: str, minimum: int, error: type[MechlossError]) -> int:
+    """``value`` if it is an integer (not a bool) of at least ``minimum``, else ``error`` naming ``what``."""
+    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+        raise error(f"{what} = {value!r}: must be an integer >= {minimum}")
+    return value

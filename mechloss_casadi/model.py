@@ -48,7 +48,7 @@ from .engine.dynamics import main_bearing_loads
 from .engine.factors import FACTOR_NAMES
 from .engine.spec import EngineSpec
 from .engine.traces import TRACE_NAMES
-from .errors import DataError, SolverError, SpecError
+from .errors import DataError, SolverError, SpecError, check_count
 from .split_point import SplitPoint, split_plan
 from .zero_copy import ZeroCopy
 
@@ -85,8 +85,7 @@ class ModelOptions:
     def __post_init__(self):
         if self.solver not in ("fast_newton", "unrolled"):
             raise SpecError(f"ModelOptions.solver = {self.solver!r}: must be 'fast_newton' or 'unrolled'")
-        if isinstance(self.newton_steps, bool) or not isinstance(self.newton_steps, int) or self.newton_steps < 1:
-            raise SpecError(f"ModelOptions.newton_steps = {self.newton_steps!r}: must be an integer >= 1")
+        check_count(self.newton_steps, "ModelOptions.newton_steps", 1, SpecError)
 
 
 def component_factors(k, speed) -> list:
@@ -255,9 +254,11 @@ class EngineLossModel:
         ``traces``: dict with ``p_cyl`` (points, n, z) [Pa] and optionally ``p_v2``, ``p_v3``; synthetic
         traces when None. ``factors``: 7 values of [T18 Eq. 65] (default: the spec's calibration), or one
         row of 7 per point. ``params``: SI values of the free parameters (`free` order; default: the spec's),
-        or one row per point. ``threads``: threads of the map over points (1: serial, e.g. inside a worker).
-        Long maps are evaluated ``chunk_size`` points at a time (traces made per chunk, memory bounded by the
-        chunk); ``progress`` gets one line per chunk. The inputs are checked against the channel vocabulary
+        or one row per point. ``threads``: threads of the map over points (1: serial, e.g. inside a worker);
+        one point with ``threads`` ≥ 2 runs as the two halves of `split` (a process-wide worker thread; three
+        more libraries built on first use). Long maps are evaluated ``chunk_size`` points at a time (traces
+        made per chunk, memory bounded by the chunk; a one-point last chunk on one thread, so it builds no
+        split); ``progress`` gets one line per chunk. The inputs are checked against the channel vocabulary
         (`channels.CHANNELS`: physical range; fuel = 0 is a motored point) and by `input_row`.
         """
         check_si(points, POINT_INPUTS, "model input")
@@ -268,7 +269,8 @@ class EngineLossModel:
         for start in range(0, m, chunk_size):
             rows = slice(start, min(start + chunk_size, m))
             parts.append(self._evaluate_chunk(points.iloc[rows], _rows_of(traces, rows, m),
-                                              _rows_of(factors, rows, m), _rows_of(params, rows, m), threads))
+                                              _rows_of(factors, rows, m), _rows_of(params, rows, m),
+                                              threads if rows.stop - start > 1 else 1))
             if progress is not None:
                 progress(f"evaluated {rows.stop}/{m} points")
         return pd.concat(parts, ignore_index=True)
@@ -385,11 +387,15 @@ class EngineLossModel:
         """One point of the compiled `fast` as two concurrent halves and their combination
         (`split_point.SplitPoint`, the same numbers), built on first use: three more libraries, ≈ 6 s of gcc at
         720 × 4 samples, then cached on disk. None in CasADi's VM (``compiled=False`` or no compiler: one
-        call there is not slower) or when no split halves the work (`split_point.split_plan`)."""
+        call there is not slower), when no split halves the work (`split_point.split_plan`) or when a half failed to
+        build."""
         if self.fast is self.function:
             return None
         plan = split_plan(self.function)
-        return None if plan is None else SplitPoint(self.function, plan, self.compiled)
+        if plan is None:
+            return None
+        point = SplitPoint(self.function, plan, self.compiled)
+        return point if point.compiled else None     # a half left in the VM: one compiled call is faster
 
     def complete_traces(self, points: pd.DataFrame, traces: dict | None) -> dict[str, np.ndarray]:
         """Check given traces (points, n, z) and fill what is missing (synthetic p_cyl, blow-by p_v2/p_v3)."""

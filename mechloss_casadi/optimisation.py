@@ -47,6 +47,7 @@ import pandas as pd
 
 from . import backend, parameters, solver_calls
 from . import compiled as compiled_mod
+from .acausal import rootfinder_calls
 from .channels import file_range
 from .components.auxiliaries import AUXILIARIES
 from .engine.factors import FACTOR_NAMES
@@ -868,18 +869,12 @@ class IpoptSolver:
         return solver_calls.stats(self.nlpsol)
 
 
-#: Class names of CasADi's rootfinders that `acausal.System` builds ('newton', 'fast_newton').
-_ROOTFINDERS = ("Newton", "FastNewton")
-
-
 def _warm_started(x, p, fg) -> tuple[ca.Function, ca.Function]:
     """The one sweep (x, p, z₀) → ([f; g], ∂[f; g]/∂x, z) of an NLP's rows with every rootfinder of their graph
     (the model's coupled implicit equations: the oil circuit; Ocvirk's [T18 Eq. 21] are unrolled elementwise steps,
     docs/design.md §4) started at its part of z₀ instead of its explicit start, z the solutions; and (x, p) → the
     explicit starts. The solutions and their implicit-function derivatives do not depend on the start."""
-    rows = ca.Function("nlp_rows", [x, p], [fg])
-    calls = [rows.instruction_MX(i) for i in range(rows.n_instructions()) if rows.instruction_id(i) == ca.OP_CALL]
-    roots = [c for c in calls if c.which_function().class_name() in _ROOTFINDERS]
+    roots = rootfinder_calls(ca.Function("nlp_rows", [x, p], [fg]))
     starts = [c.dep(0) for c in roots]
     z0 = ca.MX.sym("z0", sum(s.numel() for s in starts))
     parts = ca.vertsplit(z0, np.cumsum([0, *(s.numel() for s in starts)]).tolist()) if roots else []

@@ -9,12 +9,12 @@ its leaves need; the outputs computed from ``raw`` (``power``, the sums, ``fmep`
 small Function of ``raw`` and the inputs they read. ``residual_norm`` is one leaf, so the half that has it
 evaluates every implicit equation's residual (and every solve it needs): it covers them all, as in ``f``.
 
-`SplitPoint(f)` evaluates the plan: one half on the process's worker thread (`Worker`: one daemon thread
-for every model, restarted in a forked child), the other on the calling thread — the compiled calls release
-the GIL (`zero_copy.ZeroCopy`) — and the combination after both. Same inputs, outputs and numbers as ``f``
-(each node is the same generated C); one call at a time per object (a lock), and an exception of the worker's
-half is raised in the caller. Building the halves compiles two more libraries and the combination a third (gcc,
-seconds each; cached on disk like the model: `compiled`).
+`SplitPoint(f, plan)` evaluates the plan: one half on the process's worker thread (`Worker`: one daemon thread
+for every model, restarted in a forked child, where the locks are fresh too), the other on the calling thread —
+the compiled calls release the GIL (`zero_copy.ZeroCopy`) — and the combination after both. Same inputs, outputs
+and numbers as ``f`` (each node is the same generated C); one call at a time per object (a lock), and an
+exception of the worker's half is raised in the caller. Building the halves compiles two more libraries and the
+combination a third (gcc, seconds each; cached on disk like the model: `compiled`).
 """
 
 from __future__ import annotations
@@ -22,6 +22,7 @@ from __future__ import annotations
 import os
 import queue
 import threading
+import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -29,6 +30,7 @@ import casadi as ca
 import numpy as np
 
 from . import compiled as compiled_mod
+from .acausal import ROOTFINDER_CLASSES
 from .errors import DataError, ModelError
 from .zero_copy import ZeroCopy
 
@@ -44,6 +46,8 @@ MAX_SHARE = 0.85
 
 #: Most leaves `split_plan` assigns (every one of the 2^(n−1) assignments is costed); the model has 17.
 MAX_LEAVES = 22
+#: Assignments costed at once by `_balanced`.
+_BATCH = 1 << 14
 #: Name of a half's output holding its rows of `SPLIT_OUTPUT`, stacked.
 ROWS_OUTPUT = "raw_rows"
 
@@ -66,7 +70,7 @@ class SplitPlan:
     ``halves[h]`` outputs ``raw_rows[h]`` (the rows of ``raw`` it computes, stacked, as its first output) and
     then the leaf outputs ``leaves[h]`` by name, the cheaper half first (`SplitPoint` runs it on the worker);
     ``combination`` takes the inputs it reads and ``raw``; ``costs`` are the halves' estimated costs and
-    ``total`` that of ``f`` [element operations]."""
+    ``total`` that of all the leaves (``f`` without the combination) [element operations]."""
 
     halves: tuple[ca.Function, ca.Function]
     raw_rows: tuple[tuple[int, ...], tuple[int, ...]]
@@ -147,14 +151,18 @@ def _leaf_costs(g: ca.Function) -> tuple[np.ndarray, np.ndarray]:
 
 def _balanced(weights: np.ndarray, masks: np.ndarray, n: int) -> int:
     """Bit mask of the leaves of half 1 (leaf n−1 is in half 0) that makes the larger half cheapest, then the
-    two together (least duplicated work); every assignment is tried."""
+    two together (least duplicated work); every assignment is tried, `_BATCH` at a time (bounded memory)."""
     if n > MAX_LEAVES:
         raise ModelError(f"split_plan: {n} leaves; at most {MAX_LEAVES} are split exhaustively")
-    ones = np.arange(1 << (n - 1), dtype=np.int64)
-    zeros = ~ones & ((1 << n) - 1)
-    cost1 = ((ones[:, None] & masks[None, :]) != 0) @ weights
-    cost0 = ((zeros[:, None] & masks[None, :]) != 0) @ weights
-    return int(ones[np.lexsort((cost0 + cost1, np.maximum(cost0, cost1)))[0]])
+    best = (np.inf, np.inf, 0)
+    for start in range(0, 1 << (n - 1), _BATCH):
+        ones = np.arange(start, min(start + _BATCH, 1 << (n - 1)), dtype=np.int64)
+        zeros = ~ones & ((1 << n) - 1)
+        cost1 = ((ones[:, None] & masks[None, :]) != 0) @ weights
+        cost0 = ((zeros[:, None] & masks[None, :]) != 0) @ weights
+        k = np.lexsort((cost0 + cost1, np.maximum(cost0, cost1)))[0]
+        best = min(best, (max(cost0[k], cost1[k]), cost0[k] + cost1[k], int(ones[k])))
+    return best[2]
 
 
 def _cost_of(weights: np.ndarray, masks: np.ndarray, leaves: int) -> float:
@@ -181,10 +189,12 @@ def _instruction_cost(f: ca.Function, k: int) -> float:
     node = f.instruction_MX(k)
     if op == ca.OP_CALL:
         callee = node.which_function()
-        if callee.is_a("MXFunction"):
-            return graph_cost(callee)
         inner = [callee.get_function(name) for name in callee.get_function()]
-        return ROOT_ITERATIONS * sum(graph_cost(j) + j.nnz_out() for j in inner) if inner else graph_cost(callee)
+        if callee.class_name() in ROOTFINDER_CLASSES:
+            return ROOT_ITERATIONS * sum(graph_cost(j) + j.nnz_out() for j in inner)
+        if callee.class_name() == "Map":   # n copies of its one Function
+            return graph_cost(inner[0]) * callee.nnz_out() / inner[0].nnz_out()
+        return graph_cost(callee)
     if op == ca.OP_MTIMES:
         return float(node.dep(1).nnz() * node.dep(2).size2())
     if op in _REDUCTIONS:
@@ -197,24 +207,27 @@ def _instruction_cost(f: ca.Function, k: int) -> float:
 
 
 class Worker:
-    """One daemon thread that runs submitted calls in order (`submit` → `Job`); started on first use and again
-    in a forked child, where the parent's threads do not exist."""
+    """One daemon thread that runs submitted calls in order (`submit` → `Job`); started on first use and, in a
+    forked child (where the parent's threads do not exist), on the first use there (`restart`)."""
 
-    def __init__(self):
+    def __init__(self) -> None:
         self._lock = threading.Lock()
-        self._pid: int | None = None
-        self._jobs: queue.SimpleQueue = queue.SimpleQueue()
+        self._jobs: queue.SimpleQueue | None = None
 
     def submit(self, call: Callable[[], object]) -> Job:
         """Run ``call`` on the worker thread; `Job.result` waits for it."""
         with self._lock:
-            if self._pid != os.getpid():
+            if self._jobs is None:
                 self._jobs = queue.SimpleQueue()
                 threading.Thread(target=_serve, args=(self._jobs,), name="mechloss-split-point", daemon=True).start()
-                self._pid = os.getpid()
             job = Job(call)
             self._jobs.put(job)
         return job
+
+    def restart(self) -> None:
+        """Forget the thread and the lock (a forked child's copies): the next `submit` starts a new thread."""
+        self._lock = threading.Lock()
+        self._jobs = None
 
 
 class Job:
@@ -246,6 +259,17 @@ def _serve(jobs: queue.SimpleQueue) -> None:
 
 #: The worker of every `SplitPoint` of this process (one thread, however many models).
 WORKER = Worker()
+#: Every live `SplitPoint`, whose lock a forked child replaces.
+_LIVE: weakref.WeakSet = weakref.WeakSet()
+
+
+def _after_fork_in_child() -> None:
+    WORKER.restart()
+    for point in list(_LIVE):
+        point._lock = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 class SplitPoint:
@@ -255,7 +279,7 @@ class SplitPoint:
     One call at a time (a lock: the halves' bound memory is shared); the calling thread copies the inputs into
     both halves (`ZeroCopy.load`), so the worker only runs its compiled half (without the GIL)."""
 
-    def __init__(self, f: ca.Function, plan: SplitPlan, mode="auto"):
+    def __init__(self, f: ca.Function, plan: SplitPlan, mode: str | bool = "auto") -> None:
         self.function = f
         self.plan = plan
         self._halves = [ZeroCopy(compiled_mod.fast_function(g, mode)) for g in plan.halves]
@@ -264,6 +288,15 @@ class SplitPoint:
         self._rows = [list(rows) for rows in plan.raw_rows]
         self._n_raw = f.size1_out(SPLIT_OUTPUT)
         self._lock = threading.Lock()
+        _LIVE.add(self)
+
+    @property
+    def compiled(self) -> bool:
+        """Whether both halves and the combination run as generated C (`compiled.fast_function` may keep the
+        VM Function where a build failed)."""
+        return all(call.function is not g for call, g in zip((*self._halves, self._combination),
+                                                              (*self.plan.halves, self.plan.combination),
+                                                              strict=True))
 
     def __call__(self, **args) -> dict[str, np.ndarray]:
         f = self.function

@@ -6,12 +6,15 @@ input and output to the Function's buffer instead: a call copies the given input
 runs the Function and returns copies of the outputs — the same numbers as ``f(**args)``, as numpy arrays of
 the outputs' (rows, columns). CasADi stores matrices column-major, so an (r, c) matrix is bound as a
 C-contiguous (c, r) array. One call at a time (`lock`): the bound memory is shared; `load`, `run` and `read`
-are the call's three steps.
+are the call's three steps. A forked child gets fresh locks (a lock held by another thread at the fork would
+never be released there).
 """
 
 from __future__ import annotations
 
+import os
 import threading
+import weakref
 
 import casadi as ca
 import numpy as np
@@ -28,7 +31,7 @@ class ZeroCopy:
             if sparse:
                 raise ModelError(f"ZeroCopy({f.name()}): {kind} {sparse[0]} is sparse; only dense ones bind")
         self.function = f
-        self._buffer, self.run = f.buffer()     # the buffer holds raw pointers into the arrays below
+        self._buffer, self._eval = f.buffer()     # the buffer holds raw pointers into the arrays below
         self._ins = [np.zeros((f.size2_in(i), f.size1_in(i))) for i in range(f.n_in())]
         self._outs = [np.zeros((f.size2_out(i), f.size1_out(i))) for i in range(f.n_out())]
         for i, a in enumerate(self._ins):
@@ -37,6 +40,7 @@ class ZeroCopy:
             self._buffer.set_res(i, memoryview(o))
         self._defaults = [float(f.default_in(i)) for i in range(f.n_in())]
         self.lock = threading.Lock()
+        _LIVE.add(self)
 
     def __call__(self, **args) -> dict[str, np.ndarray]:
         with self.lock:
@@ -46,7 +50,8 @@ class ZeroCopy:
 
     def load(self, args: dict) -> None:
         """Copy the inputs ``args`` (by name) into the bound memory, defaults where not given; `run` then
-        evaluates ``f`` on them (without the GIL) and `read` returns the outputs. Hold `lock` around the three."""
+        evaluates ``f`` on them (without the GIL) and `read` returns the outputs. Hold `lock` around the three (or
+        serialise the calls otherwise, as `split_point.SplitPoint` does for its private halves)."""
         f = self.function
         unknown = sorted(set(args) - set(f.name_in()))
         if unknown:
@@ -67,6 +72,24 @@ class ZeroCopy:
             else:
                 raise DataError(f"{f.name()}: input {name!r} has shape {value.shape}; expected ({rows}, {cols})")
 
+    def run(self) -> None:
+        """Evaluate ``f`` on the loaded inputs (the GIL released); a failed evaluation raises, naming ``f``."""
+        self._eval()
+        if self._buffer.ret() != 0:
+            raise ModelError(f"{self.function.name()}: evaluation failed (return code {self._buffer.ret()})")
+
     def read(self) -> dict[str, np.ndarray]:
         """Copies of the outputs of the last `run` by name, as (rows, columns) arrays."""
         return {name: o.T.copy() for name, o in zip(self.function.name_out(), self._outs, strict=True)}
+
+
+#: Every live `ZeroCopy`, whose lock a forked child replaces.
+_LIVE: weakref.WeakSet = weakref.WeakSet()
+
+
+def _fresh_locks() -> None:
+    for call in list(_LIVE):
+        call.lock = threading.Lock()
+
+
+os.register_at_fork(after_in_child=_fresh_locks)

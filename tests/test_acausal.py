@@ -3,13 +3,14 @@
 from __future__ import annotations
 
 import math
+import re
 import time
 
 import casadi as ca
 import numpy as np
 import pytest
 
-from mechloss_casadi.acausal import Component, Flange, FluidPort, System, connect
+from mechloss_casadi.acausal import Component, Flange, FluidPort, System, connect, rootfinder_calls
 from mechloss_casadi.errors import ModelError
 from mechloss_casadi.smooth import WIDTHS, reg_pow, smooth_positive
 
@@ -275,9 +276,7 @@ def cardano(a: np.ndarray) -> np.ndarray:
 
 def rootfinder_sizes(f: ca.Function) -> list[int]:
     """Unknowns of each rootfinder called in the (inlined) graph of ``f``."""
-    calls = [f.instruction_MX(k).which_function() for k in range(f.n_instructions())
-             if f.instruction_id(k) == ca.OP_CALL]
-    return [g.size1_in(0) for g in calls if g.class_name() in ("Newton", "FastNewton")]
+    return [c.which_function().size1_in(0) for c in rootfinder_calls(f)]
 
 
 @pytest.mark.parametrize("method", ["newton", "fast_newton"])
@@ -326,5 +325,12 @@ def test_elementwise_declaration_that_is_false_is_refused():
     pump.equations[-1].newton_steps = 3      # the pump's displacement law shares its unknowns with the network
     with pytest.raises(ModelError, match=r"'pump__displacement' is declared elementwise.*coupled to the equations"):
         net.to_function("f", solver="rootfinder")
-    with pytest.raises(ModelError, match="newton_steps = 0"):
-        Component("c").equation(ca.MX(0), name="law", newton_steps=0)
+    for steps in (0, True, 2.0):
+        with pytest.raises(ModelError, match=re.escape(f"newton_steps = {steps!r}: must be an integer >= 1")):
+            Component("c").equation(ca.MX(0), name="law", newton_steps=steps)
+    with pytest.raises(ModelError, match=r"c\.law: newton_steps declared for an empty equation"):
+        Component("c").equation(ca.MX(0, 1), name="law", newton_steps=2)
+    with pytest.raises(ModelError, match="solver = 'newton'"):
+        network().to_function("f", solver="newton")
+    with pytest.raises(ModelError, match="newton_steps = True"):
+        network().to_function("f", newton_steps=True)

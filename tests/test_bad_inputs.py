@@ -251,6 +251,8 @@ CATALOGUE: list[Case] = [
                                                           n_samples=36), ("prefix", "9x")),
     Case("api-samples-too-few", {}, lambda _d: ml.EngineLossModel(ml.load_engine("tormos2018"),
                                                                   ml.ModelOptions(n_samples=2)), ("n_samples",)),
+    Case("api-newton-steps-bool", {}, lambda _d: ml.ModelOptions(newton_steps=True),
+         ("ModelOptions.newton_steps", "True", "integer >= 1")),
 ]
 
 

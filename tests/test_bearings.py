@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 
 import casadi as ca
 import numpy as np
@@ -334,8 +335,9 @@ def test_bad_inputs_name_the_argument(kwargs, field):
 def test_bad_options_and_shapes():
     with pytest.raises(SpecError, match="friction law"):
         b.bearing_friction_force(0.008, 200.0, *ROD.kwargs().values(), 0.3, 1e3, law="eq20")
-    with pytest.raises(SpecError, match="newton_steps"):
-        b.solve_eccentricity(1.0, newton_steps=-1)
+    for steps in (-1, True, 3.0):
+        with pytest.raises(SpecError, match=re.escape(f"newton_steps = {steps!r}: must be an integer >= 0")):
+            b.solve_eccentricity(1.0, newton_steps=steps)
     with pytest.raises(DataError, match="rows"):
         b.bearing_traces(np.ones(8), 0.008, np.full(9, 200.0), **ROD.kwargs())
     with pytest.raises(DataError, match="samples"):

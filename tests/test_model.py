@@ -9,6 +9,7 @@ import pandas as pd
 import pytest
 
 from mechloss_casadi import COMPONENTS, DataError, EngineLossModel, ModelOptions, SolverError, load_engine
+from mechloss_casadi.acausal import rootfinder_calls
 from mechloss_casadi.components import bearings as brg
 from mechloss_casadi.components.coolant_pump import coolant_pump_power
 from mechloss_casadi.components.fuel_pump import fuel_pump_power
@@ -166,21 +167,23 @@ def test_unrolled_and_rootfinder_solvers_agree(spec, case):
 def test_only_the_oil_circuit_is_left_to_the_rootfinder_and_ocvirk_is_the_numpy_solution(spec, case, model):
     """The bearings' Ocvirk equations are declared elementwise: solved by their own unrolled steps, equal to
     `bearings.solve_ocvirk_v`'s, while the rootfinder iterates the 12 oil-circuit unknowns only."""
-    f = model.function
-    calls = [f.instruction_MX(k).which_function() for k in range(f.n_instructions())
-             if f.instruction_id(k) == ca.OP_CALL]
-    assert [g.size1_in(0) for g in calls if g.class_name() == "FastNewton"] == [12]
+    assert [c.which_function().size1_in(0) for c in rootfinder_calls(model.function)] == [12]
     points, traces, _, _ = case
     g, oil = spec.geometry, spec.lubricant.get_oil()
     p = points.iloc[1]
     omega, mu = float(p["speed"]), float(oil.viscosity(p["T_oil"]))
     loads = main_bearing_loads(g, spec.masses, model.grid.alpha, omega, traces["p_cyl"][1])
     geo = spec.bearings.resolved(g.bore, g.cylinders)
-    expected = brg.bearing_traces(loads.main_load, mu, omega, **geo.main.kwargs(), law=spec.bearings.friction_law)
-    out = f(speed=p["speed"], fuel=p["fuel"], T_oil=p["T_oil"], T_coolant=p["T_coolant"], p_rail=p["p_rail"],
-            coolant_flow=0.0, p_cyl=traces["p_cyl"][1], p_v2=traces["p_v2"][1], p_v3=traces["p_v3"][1],
-            factors=spec.calibration.vector())
-    np.testing.assert_allclose(out["main_film"].full(), expected.min_film, rtol=1e-13)
+    law, rod = spec.bearings.friction_law, geo.rod.kwargs()
+    rod_speed = brg.rod_bearing_speed(omega, loads.cylinders.kinematics.rod_angular_velocity,
+                                      spec.bearings.include_rod_rotation)
+    expected = {"main_film": brg.bearing_traces(loads.main_load, mu, omega, **geo.main.kwargs(), law=law),
+                "rod_film": brg.bearing_traces(loads.crank_pin_load, mu, rod_speed, **rod, law=law)}
+    out = model.function(speed=p["speed"], fuel=p["fuel"], T_oil=p["T_oil"], T_coolant=p["T_coolant"],
+                         p_rail=p["p_rail"], coolant_flow=0.0, p_cyl=traces["p_cyl"][1], p_v2=traces["p_v2"][1],
+                         p_v3=traces["p_v3"][1], factors=spec.calibration.vector())
+    for name, traces in expected.items():
+        np.testing.assert_allclose(out[name].full(), traces.min_film, rtol=1e-13, err_msg=name)
 
 
 def test_too_few_declared_ocvirk_steps_are_refused(spec, case, monkeypatch):

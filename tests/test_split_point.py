@@ -6,6 +6,8 @@ kept. The compiled model and its halves go to the on-disk cache (built once, ≈
 
 import dataclasses
 import os
+import select
+import signal
 import threading
 import warnings
 
@@ -144,10 +146,13 @@ def test_concurrent_callers_get_their_own_answers(compiled_model):
     failures = []
 
     def caller(i: int) -> None:
-        for _ in range(25):
-            out = split(**cases[i])
-            if any(not np.array_equal(out[k], expected[i][k]) for k in out):
-                failures.append(i)
+        try:
+            for _ in range(25):
+                out = split(**cases[i])
+                if any(not np.array_equal(out[k], expected[i][k]) for k in out):
+                    failures.append(i)
+        except BaseException as err:      # a thread's exception would otherwise only be printed
+            failures.append(err)
 
     threads = [threading.Thread(target=caller, args=(i,)) for i in (0, 1, 0, 1)]
     for t in threads:
@@ -167,23 +172,37 @@ def test_one_worker_thread_for_any_number_of_models():
     assert threading.active_count() == before
 
 
-def test_a_forked_child_starts_its_own_worker():
+def test_a_forked_child_starts_its_own_worker_with_fresh_locks():
+    """Forked while another thread holds every lock of a call (the split's, the worker's, a half's): the child's
+    own worker thread and fresh locks still answer (a held copy of a lock would never be released there)."""
     f = _toy()
     split = sp.SplitPoint(f, sp.split_plan(f), False)
     expected = ZeroCopy(f)(**_toy_args())["total"]
     split(**_toy_args())                                   # the parent's worker runs
+    locks = [split._lock, sp.WORKER._lock, split._halves[0].lock]
+    for lock in locks:
+        lock.acquire()
     read, write = os.pipe()
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", DeprecationWarning)   # fork of a process with threads (Python 3.12+)
         pid = os.fork()
     if pid == 0:
-        ok = np.array_equal(split(**_toy_args())["total"], expected)
-        os.write(write, b"1" if ok else b"0")
-        os._exit(0)
+        try:
+            with split._halves[0].lock:
+                ok = np.array_equal(split(**_toy_args())["total"], expected)
+            os.write(write, b"1" if ok else b"0")
+        finally:
+            os._exit(0)
+    for lock in locks:
+        lock.release()
     os.close(write)
-    answer = os.read(read, 1)
+    ready, _, _ = select.select([read], [], [], 60.0)
+    answer = os.read(read, 1) if ready else b"timeout"
+    if not ready:
+        os.kill(pid, signal.SIGKILL)
     os.waitpid(pid, 0)
     assert answer == b"1"
+    _assert_same(ZeroCopy(f)(**_toy_args()), split(**_toy_args()))   # the parent's split still serves
 
 
 def test_without_a_compiler_one_point_is_one_call(monkeypatch):
@@ -195,3 +214,28 @@ def test_without_a_compiler_one_point_is_one_call(monkeypatch):
     assert isinstance(model.numeric(1, 2), ZeroCopy) and model.numeric(1, 2).function is model.function
     vm = EngineLossModel(load_engine("tormos2018"), ModelOptions(n_samples=36), compiled=False)
     assert vm.split is None and vm.numeric(1, 2).function is vm.function
+
+
+def test_a_half_left_in_the_vm_keeps_the_single_compiled_call(compiled_model, monkeypatch):
+    """"auto" keeps a half whose build failed in the VM: the split would then be slower than the one call."""
+    monkeypatch.setenv(cm.SWITCH_ENV, "1")
+    model = EngineLossModel(compiled_model.spec, ModelOptions(n_samples=N), compiled="auto")
+    assert model.fast is not model.function                          # the model itself is compiled (cache hit)
+    monkeypatch.setattr(sp.compiled_mod, "fast_function", lambda g, mode="auto": g)
+    assert model.split is None and model.numeric(1, 2).function is model.fast
+
+
+def test_a_one_point_last_chunk_builds_no_split(vm_models, monkeypatch):
+    model = vm_models["tormos2018"]
+    points = reference_map(model.spec).iloc[:3].reset_index(drop=True)
+    calls, numeric = [], model.numeric
+
+    def spy(m: int, threads: int = 2):
+        calls.append((m, threads))
+        return numeric(m, threads)
+
+    monkeypatch.setattr(model, "numeric", spy)
+    chunked = model.evaluate(points, chunk_size=2)
+    assert calls == [(2, 2), (1, 1)]
+    whole = model.evaluate(points)
+    np.testing.assert_array_equal(chunked["N_total"].to_numpy(), whole["N_total"].to_numpy())

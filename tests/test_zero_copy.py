@@ -44,3 +44,16 @@ def test_refuses_unknown_names_wrong_shapes_and_sparse_functions():
     x = ca.MX.sym("x", ca.Sparsity.diag(3))
     with pytest.raises(ModelError, match="sparse"):
         ZeroCopy(ca.Function("g", [x], [x]))
+
+
+def test_a_failed_evaluation_raises_naming_the_function():
+    """A nonzero return code of the buffer's call (generated C reports a failure so) is never read as outputs."""
+    call = ZeroCopy(_function())
+
+    class Failed:
+        def ret(self) -> int:
+            return 1
+
+    call._buffer, call._eval = Failed(), lambda: None
+    with pytest.raises(ModelError, match=r"f: evaluation failed \(return code 1\)"):
+        call(a=np.ones((3, 2)), b=np.zeros(4), c=1.0)

@@ -2,6 +2,7 @@
 
 from .component import Component
 from .ports import Flange, FluidPort, Port, connect
-from .system import NlpPieces, System
+from .system import ROOTFINDER_CLASSES, NlpPieces, System, rootfinder_calls
 
-__all__ = ["Component", "Flange", "FluidPort", "NlpPieces", "Port", "System", "connect"]
+__all__ = ["ROOTFINDER_CLASSES", "Component", "Flange", "FluidPort", "NlpPieces", "Port", "System", "connect",
+           "rootfinder_calls"]

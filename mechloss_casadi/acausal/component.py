@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import casadi as ca
 import numpy as np
 
-from ..errors import ModelError
+from ..errors import ModelError, check_count
 from .ports import FluidPort, Port, check_identifier
 
 
@@ -130,9 +130,10 @@ class Component:
         ``newton_steps``: see `Equation` (elementwise equations whose Newton iteration from the start is known
         to converge in that many steps; checked by the system's ``residual_norm`` like every equation)."""
         check_identifier(name, f"{self.name}: equation")
-        if newton_steps is not None and (isinstance(newton_steps, bool) or not isinstance(newton_steps, int)
-                                         or newton_steps < 1):
-            raise ModelError(f"{self.name}.{name}: newton_steps = {newton_steps!r}: must be an integer >= 1")
+        if newton_steps is not None:
+            check_count(newton_steps, f"{self.name}.{name}: newton_steps", 1, ModelError)
+            if ca.MX(residual).numel() == 0:
+                raise ModelError(f"{self.name}.{name}: newton_steps declared for an empty equation")
         self.equations.append(Equation(name, ca.MX(residual), _positive(scale, f"{name}.scale"), newton_steps))
 
     def output(self, name: str, expr, *, unit: str = "-", description: str = "") -> ca.MX:

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..errors import ModelError
+from ..errors import ModelError, check_count
 from .component import Component, Symbol
 from .ports import Flange, FluidPort, Port, check_identifier
 
@@ -247,10 +247,14 @@ class System:
         Input names ``<component>__<name>``; a flange node's speed is ``<component>__<port>__speed`` of its
         first port and its summed loss power the output ``<component>__<port>__power``. Parameters
         default to their values, inputs to NaN (so a forgotten input cannot pass as 0).
-        ``solver``: "newton_unrolled" (``newton_steps`` fixed steps) or "rootfinder" (casadi.rootfinder
-        with ``rootfinder_method`` 'newton' or 'fast_newton').
+        ``solver``: "newton_unrolled" (``newton_steps`` fixed Newton steps of the whole system; equations
+        declared elementwise get no special treatment) or "rootfinder": every block declared elementwise
+        (`component.Equation.newton_steps`) by its own unrolled steps, the coupled rest by one casadi.rootfinder
+        with ``rootfinder_method`` 'newton' or 'fast_newton'.
         """
         check_identifier(name, "function")
+        if solver not in ("newton_unrolled", "rootfinder"):
+            raise ModelError(f"solver = {solver!r}: must be 'newton_unrolled' or 'rootfinder'")
         pieces = self.nlp_pieces()
         ins = [*pieces.inputs.values(), *pieces.parameters.values()]
         in_names = [*pieces.inputs, *pieces.parameters]
@@ -265,7 +269,7 @@ class System:
             if solver == "rootfinder":
                 x_sol = self._solve_blocks(name, pieces, sp, ins, rootfinder_method, tol, max_iter)
             else:
-                x_sol = self._solve_unrolled(name, g, x, sp, ins, pieces.x_start, solver, newton_steps)
+                x_sol = self._solve_unrolled(name, g, x, sp, ins, pieces.x_start, newton_steps)
             norm = ca.mmax(ca.fabs(res(x_sol, *ins)))
         else:
             x_sol, norm = x, ca.MX(0.0)
@@ -279,12 +283,9 @@ class System:
                            {"default_in": defaults})
 
     @staticmethod
-    def _solve_unrolled(name, g, x, sp, ins, x0, solver, steps) -> ca.MX:
+    def _solve_unrolled(name, g, x, sp, ins, x0, steps) -> ca.MX:
         """The unknowns (scaled) after ``steps`` Newton steps of the whole system from ``x0``."""
-        if solver != "newton_unrolled":
-            raise ModelError(f"solver = {solver!r}: must be 'newton_unrolled' or 'rootfinder'")
-        if not (isinstance(steps, int) and steps >= 1):
-            raise ModelError(f"newton_steps = {steps!r}: must be an integer >= 1")
+        check_count(steps, "newton_steps", 1, ModelError)
         # elementwise equations (diagonal Jacobian): dr_i/dx_i from one forward sweep, no linear solve
         diagonal = sp.is_diag()
         step = g / ca.jtimes(g, x, ca.DM.ones(x.numel())) if diagonal else ca.solve(ca.jacobian(g, x), g)
@@ -339,6 +340,16 @@ class System:
             answer = ca.rootfinder(f"{name}_rootfinder", method, residual, opts)(start, *ins)
             solved |= dict(zip(unknowns, ca.vertsplit(answer, np.cumsum([0, *sizes]).tolist()), strict=True))
         return ca.vertcat(*(solved[j] for j in range(len(blocks))))
+
+
+#: Class names of the CasADi rootfinders `System.to_function` builds ('newton', 'fast_newton').
+ROOTFINDER_CLASSES = ("Newton", "FastNewton")
+
+
+def rootfinder_calls(f: ca.Function) -> list[ca.MX]:
+    """The call nodes of rootfinders (`ROOTFINDER_CLASSES`) in the graph of the MX Function ``f``, in order."""
+    calls = [f.instruction_MX(k) for k in range(f.n_instructions()) if f.instruction_id(k) == ca.OP_CALL]
+    return [c for c in calls if c.which_function().class_name() in ROOTFINDER_CLASSES]
 
 
 def independent_blocks(sp: ca.Sparsity, residuals: list[Residual],

@@ -37,7 +37,7 @@ import numpy as np
 from .. import backend
 from ..acausal import Component, Flange
 from ..cycle import CycleGrid
-from ..errors import DataError, SpecError
+from ..errors import DataError, SpecError, check_count
 from ..schema import Section, param
 
 #: 16/π² − 1 of Ocvirk's load capacity, printed as 0.62 in [T18 Eq. 21] (docs/errata.md #11)
@@ -290,8 +290,7 @@ def ocvirk_start(W: Array) -> Array:
 
 def solve_ocvirk_v(W: Array, newton_steps: int = OCVIRK_NEWTON_STEPS) -> Array:
     """v = log(−log(1 − ε²)) solving [T18 Eq. 21] for load number W by unrolled Newton steps, elementwise."""
-    if isinstance(newton_steps, bool) or not isinstance(newton_steps, int) or newton_steps < 0:
-        raise SpecError(f"newton_steps = {newton_steps!r}: must be a non-negative integer")
+    check_count(newton_steps, "newton_steps", 0, SpecError)
     backend.check_input(W, "W (load number)", rule="nonnegative")
     xp = backend.namespace(W)
     log_W = xp.log(_regularised(W))

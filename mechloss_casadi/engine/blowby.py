@@ -35,7 +35,8 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from .. import backend, compiled
+from .. import backend
+from .. import compiled as compiled_mod
 from ..components.piston import PistonPack
 from ..cycle import CycleGrid
 from ..errors import CompilerError, DataError, SolverError
@@ -249,21 +250,21 @@ def _compiled_cycle(blowby: BlowBy, pack: PistonPack, grid: CycleGrid, mode: str
     step starts and ends and 1/ω per step (1, n·K each, step-major) → the states after each step (5, n·K).
     None where ``mode`` turns the compiled path off (False, or "auto" with ``MECHLOSS_COMPILED=0``) or no compiler
     works (the numpy loop runs instead); ``mode=True`` raises `CompilerError` then."""
+    if not compiled_mod.wanted(mode):
+        return None
+    cc = compiled_mod.compiler()
+    if cc is None and mode is True:
+        raise CompilerError("no C compiler found ($CC, gcc or cc on PATH) for the blow-by cycle")
+    if cc is None:              # the model's own fallback says so
+        return None
     k = CYCLE_BLOCK
     y, pa, pb, w = ca.MX.sym("y", 5, k), ca.MX.sym("pa", 1, k), ca.MX.sym("pb", 1, k), ca.MX.sym("w", 1, k)
     area = ca.DM(_gap_columns(blowby, pack, k))
     step = ca.Function("labyrinth_step", [y, pa, pb, w],
                        [_rk4_step(blowby, y, pa, pb, _gains(blowby, w), area, grid.step)])
     cycle = step.mapaccum("labyrinth_cycle", grid.n_samples)
-    if not compiled.wanted(mode):
-        return None
-    cc = compiled.compiler()
-    if cc is None and mode is True:
-        raise CompilerError("no C compiler found ($CC, gcc or cc on PATH) for the blow-by cycle")
-    if cc is None:              # the model's own fallback says so
-        return None
     try:
-        return ZeroCopy(compiled.compiled_function(cycle, cc))
+        return ZeroCopy(compiled_mod.compiled_function(cycle, cc))
     except CompilerError as err:
         if mode is True:
             raise
