@@ -9,13 +9,12 @@ SIAM Review 56 (2014) 385) — the power convention of docs/errata.md #1.
 from __future__ import annotations
 
 import math
-import operator
 from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
 
-from .errors import SpecError
+from .errors import SpecError, check_count
 
 
 def cycles_per_second(speed, strokes: int):
@@ -36,13 +35,8 @@ class CycleGrid:
     def __post_init__(self):
         if self.strokes not in (2, 4):
             raise SpecError(f"strokes = {self.strokes!r}: must be 2 or 4")
-        try:
-            n = operator.index(self.n_samples)
-        except TypeError:
-            n = None
-        if n is None or isinstance(self.n_samples, bool) or n < 8:
-            raise SpecError(f"n_samples = {self.n_samples!r}: must be an integer >= 8")
-        object.__setattr__(self, "n_samples", n)  # numpy integers -> int (CasADi slicing needs int)
+        # numpy integers -> int (CasADi slicing needs int)
+        object.__setattr__(self, "n_samples", check_count(self.n_samples, "n_samples", 8, SpecError))
 
     @property
     def period(self) -> float:

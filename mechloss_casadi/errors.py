@@ -1,5 +1,7 @@
 """Project exceptions: every message names the field, the value and what was expected."""
 
+import operator
+
 
 class MechlossError(Exception):
     """Base class of the project's errors."""
@@ -39,7 +41,12 @@ class MissingExtraError(MechlossError, ImportError):
 
 
 def check_count(value: object, what: str, minimum: int, error: type[MechlossError]) -> int:
-    """``value`` if it is an integer (not a bool) of at least ``minimum``, else ``error`` naming ``what``."""
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
+    """``value`` as an int if it is an integer (Python or numpy, not a bool) of at least ``minimum``, else
+    ``error`` naming ``what``."""
+    try:
+        n = None if isinstance(value, bool) else operator.index(value)
+    except TypeError:
+        n = None
+    if n is None or n < minimum:
         raise error(f"{what} = {value!r}: must be an integer >= {minimum}")
-    return value
+    return n
