@@ -52,11 +52,9 @@ from benchmarks.bench_friction import (
 from benchmarks.bench_mechanism import Buffered
 from benchmarks.plain_numpy import RTOL, engine_tables, raw_powers
 from mechloss_casadi import COMPONENTS, EngineLossModel, ModelOptions, load_engine
-from mechloss_casadi.compiled import fast_function
 from mechloss_casadi.components.coolant_pump import coolant_pump_power
 from mechloss_casadi.components.fuel_pump import fuel_pump_power
 from mechloss_casadi.points import points_from_frame
-from mechloss_casadi.zero_copy import ZeroCopy
 
 COMPARED = ("piston", "bearings", "valvetrain", "coolant_pump", "fuel_pump")
 ROWS = [COMPONENTS.index(c) for c in COMPARED]
@@ -156,7 +154,7 @@ def split_note(model: EngineLossModel, args: dict, baseline, one_thread, two_thr
     split = model.split
     if split is None:
         return "one point, 2 threads: no split (the package path makes one call)"
-    halves = [ZeroCopy(fast_function(h, True)) for h in split.plan.halves]
+    halves = split.halves
     inputs = [{k: v for k, v in args.items() if k in h.function.name_in()} for h in halves]
     samples = interleaved({"plain numpy": baseline, "1 thread": one_thread, "2 threads": two_threads,
                            "half 0 alone": lambda: halves[0](**inputs[0]),

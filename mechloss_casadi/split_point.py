@@ -19,10 +19,8 @@ combination a third (gcc, seconds each; cached on disk like the model: `compiled
 
 from __future__ import annotations
 
-import os
 import queue
 import threading
-import weakref
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -32,7 +30,7 @@ import numpy as np
 from . import compiled as compiled_mod
 from .acausal import ROOTFINDER_CLASSES
 from .errors import DataError, ModelError
-from .zero_copy import ZeroCopy
+from .zero_copy import ZeroCopy, renew_after_fork
 
 #: The model output that is cut into its rows (one leaf per component); the outputs built from it are combined.
 SPLIT_OUTPUT = "raw"
@@ -208,14 +206,15 @@ def _instruction_cost(f: ca.Function, k: int) -> float:
 
 class Worker:
     """One daemon thread that runs submitted calls in order (`submit` → `Job`); started on first use and, in a
-    forked child (where the parent's threads do not exist), on the first use there (`restart`)."""
+    forked child (where the parent's threads do not exist), on the first use there."""
 
     def __init__(self) -> None:
         self._lock = threading.Lock()
         self._jobs: queue.SimpleQueue | None = None
+        renew_after_fork(self)
 
-    def submit(self, call: Callable[[], object]) -> Job:
-        """Run ``call`` on the worker thread; `Job.result` waits for it."""
+    def submit(self, call: Callable[[], None]) -> Job:
+        """Run ``call`` on the worker thread; `Job.wait` waits for it."""
         with self._lock:
             if self._jobs is None:
                 self._jobs = queue.SimpleQueue()
@@ -224,34 +223,31 @@ class Worker:
             self._jobs.put(job)
         return job
 
-    def restart(self) -> None:
-        """Forget the thread and the lock (a forked child's copies): the next `submit` starts a new thread."""
+    def _after_fork(self) -> None:   # a forked child's copies: the next `submit` starts a new thread
         self._lock = threading.Lock()
         self._jobs = None
 
 
 class Job:
-    """A call to run on the `Worker` and its outcome."""
+    """A call to run on the `Worker` and its exception, if it raised one."""
 
-    def __init__(self, call: Callable[[], object]):
+    def __init__(self, call: Callable[[], None]):
         self.call = call
         self.done = threading.Event()
-        self.value: object = None
         self.error: BaseException | None = None
 
-    def result(self) -> object:
-        """The call's value once it has run; its exception raised here if it raised one."""
+    def wait(self) -> None:
+        """Return once the call has run; its exception raised here if it raised one."""
         self.done.wait()
         if self.error is not None:
             raise self.error
-        return self.value
 
 
 def _serve(jobs: queue.SimpleQueue) -> None:
     while True:
         job = jobs.get()
         try:
-            job.value = job.call()
+            job.call()
         except BaseException as err:   # handed to the caller, which raises it
             job.error = err
         job.done.set()
@@ -259,17 +255,6 @@ def _serve(jobs: queue.SimpleQueue) -> None:
 
 #: The worker of every `SplitPoint` of this process (one thread, however many models).
 WORKER = Worker()
-#: Every live `SplitPoint`, whose lock a forked child replaces.
-_LIVE: weakref.WeakSet = weakref.WeakSet()
-
-
-def _after_fork_in_child() -> None:
-    WORKER.restart()
-    for point in list(_LIVE):
-        point._lock = threading.Lock()
-
-
-os.register_at_fork(after_in_child=_after_fork_in_child)
 
 
 class SplitPoint:
@@ -282,19 +267,23 @@ class SplitPoint:
     def __init__(self, f: ca.Function, plan: SplitPlan, mode: str | bool = "auto") -> None:
         self.function = f
         self.plan = plan
-        self._halves = [ZeroCopy(compiled_mod.fast_function(g, mode)) for g in plan.halves]
+        #: the two halves as called (`ZeroCopy` of their compiled Functions); half 0 runs on the worker
+        self.halves = tuple(ZeroCopy(compiled_mod.fast_function(g, mode)) for g in plan.halves)
         self._combination = ZeroCopy(compiled_mod.fast_function(plan.combination, mode))
         self._inputs = [set(g.name_in()) for g in (*plan.halves, plan.combination)]
         self._rows = [list(rows) for rows in plan.raw_rows]
         self._n_raw = f.size1_out(SPLIT_OUTPUT)
         self._lock = threading.Lock()
-        _LIVE.add(self)
+        renew_after_fork(self)
+
+    def _after_fork(self) -> None:
+        self._lock = threading.Lock()
 
     @property
     def compiled(self) -> bool:
         """Whether both halves and the combination run as generated C (`compiled.fast_function` may keep the
         VM Function where a build failed)."""
-        return all(call.function is not g for call, g in zip((*self._halves, self._combination),
+        return all(call.function is not g for call, g in zip((*self.halves, self._combination),
                                                               (*self.plan.halves, self.plan.combination),
                                                               strict=True))
 
@@ -305,14 +294,14 @@ class SplitPoint:
             raise DataError(f"{f.name()}: no input(s) {unknown}; inputs are {f.name_in()}")
         first, second, last = ({k: v for k, v in args.items() if k in names} for names in self._inputs)
         with self._lock:           # the halves' bound memory is this object's
-            self._halves[0].load(first)   # inputs copied here: the worker only runs the compiled half
-            self._halves[1].load(second)
-            job = WORKER.submit(self._halves[0].run)
+            self.halves[0].load(first)   # inputs copied here: the worker only runs the compiled half
+            self.halves[1].load(second)
+            job = WORKER.submit(self.halves[0].run)
             try:
-                self._halves[1].run()
+                self.halves[1].run()
             finally:
-                job.result()
-            there, here = (half.read() for half in self._halves)
+                job.wait()
+            there, here = (half.read() for half in self.halves)
         raw = np.empty((self._n_raw, 1))
         for rows, part in zip(self._rows, (there, here), strict=True):
             if rows:

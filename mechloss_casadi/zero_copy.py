@@ -6,8 +6,8 @@ input and output to the Function's buffer instead: a call copies the given input
 runs the Function and returns copies of the outputs — the same numbers as ``f(**args)``, as numpy arrays of
 the outputs' (rows, columns). CasADi stores matrices column-major, so an (r, c) matrix is bound as a
 C-contiguous (c, r) array. One call at a time (`lock`): the bound memory is shared; `load`, `run` and `read`
-are the call's three steps. A forked child gets fresh locks (a lock held by another thread at the fork would
-never be released there).
+are the call's three steps. A forked child gets fresh locks (`renew_after_fork`: a lock held by another thread
+at the fork would never be released there).
 """
 
 from __future__ import annotations
@@ -40,7 +40,7 @@ class ZeroCopy:
             self._buffer.set_res(i, memoryview(o))
         self._defaults = [float(f.default_in(i)) for i in range(f.n_in())]
         self.lock = threading.Lock()
-        _LIVE.add(self)
+        renew_after_fork(self)
 
     def __call__(self, **args) -> dict[str, np.ndarray]:
         with self.lock:
@@ -82,14 +82,23 @@ class ZeroCopy:
         """Copies of the outputs of the last `run` by name, as (rows, columns) arrays."""
         return {name: o.T.copy() for name, o in zip(self.function.name_out(), self._outs, strict=True)}
 
-
-#: Every live `ZeroCopy`, whose lock a forked child replaces.
-_LIVE: weakref.WeakSet = weakref.WeakSet()
-
-
-def _fresh_locks() -> None:
-    for call in list(_LIVE):
-        call.lock = threading.Lock()
+    def _after_fork(self) -> None:
+        self.lock = threading.Lock()
 
 
-os.register_at_fork(after_in_child=_fresh_locks)
+#: The live objects whose ``_after_fork`` a forked child calls (`renew_after_fork`).
+_RENEWED: weakref.WeakSet = weakref.WeakSet()
+
+
+def renew_after_fork(obj: object) -> None:
+    """Have a forked child call ``obj._after_fork()`` while ``obj`` lives: the child's copies of the parent's
+    locks (possibly held by a thread that does not exist there) and threads are replaced by fresh ones."""
+    _RENEWED.add(obj)
+
+
+def _renew_all() -> None:
+    for obj in list(_RENEWED):
+        obj._after_fork()
+
+
+os.register_at_fork(after_in_child=_renew_all)

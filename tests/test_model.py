@@ -182,8 +182,8 @@ def test_only_the_oil_circuit_is_left_to_the_rootfinder_and_ocvirk_is_the_numpy_
     out = model.function(speed=p["speed"], fuel=p["fuel"], T_oil=p["T_oil"], T_coolant=p["T_coolant"],
                          p_rail=p["p_rail"], coolant_flow=0.0, p_cyl=traces["p_cyl"][1], p_v2=traces["p_v2"][1],
                          p_v3=traces["p_v3"][1], factors=spec.calibration.vector())
-    for name, traces in expected.items():
-        np.testing.assert_allclose(out[name].full(), traces.min_film, rtol=1e-13, err_msg=name)
+    for name, numpy_traces in expected.items():
+        np.testing.assert_allclose(out[name].full(), numpy_traces.min_film, rtol=1e-13, err_msg=name)
 
 
 def test_too_few_declared_ocvirk_steps_are_refused(spec, case, monkeypatch):

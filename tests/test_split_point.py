@@ -127,7 +127,7 @@ def test_an_exception_of_the_worker_half_reaches_the_caller(monkeypatch):
     def broken():
         raise RuntimeError("half 0 failed")
 
-    monkeypatch.setattr(split._halves[0], "run", broken)     # the half the worker runs
+    monkeypatch.setattr(split.halves[0], "run", broken)     # the half the worker runs
     with pytest.raises(RuntimeError, match="half 0 failed"):
         split(**_toy_args())
     monkeypatch.undo()
@@ -179,7 +179,7 @@ def test_a_forked_child_starts_its_own_worker_with_fresh_locks():
     split = sp.SplitPoint(f, sp.split_plan(f), False)
     expected = ZeroCopy(f)(**_toy_args())["total"]
     split(**_toy_args())                                   # the parent's worker runs
-    locks = [split._lock, sp.WORKER._lock, split._halves[0].lock]
+    locks = [split._lock, sp.WORKER._lock, split.halves[0].lock]
     for lock in locks:
         lock.acquire()
     read, write = os.pipe()
@@ -188,7 +188,7 @@ def test_a_forked_child_starts_its_own_worker_with_fresh_locks():
         pid = os.fork()
     if pid == 0:
         try:
-            with split._halves[0].lock:
+            with split.halves[0].lock:
                 ok = np.array_equal(split(**_toy_args())["total"], expected)
             os.write(write, b"1" if ok else b"0")
         finally:
